@@ -1,0 +1,46 @@
+# Jupyter Book 1.0.x configuration. Built from the repository root by `make book`:
+#   jupyter-book build . --config book/_config.yml --toc book/_toc.yml -W -n --keep-going
+title: "Indoor localization of a mobile robot by sensor fusion"
+author: "The indoorloc authors, after J. Zhou (2011)"
+copyright: "2026"
+logo: ""
+only_build_toc_files: true
+exclude_patterns: [".venv/*", "_build/*", "lib/*", "tests/*", "data/*", ".cache/*", "README.md"]
+
+execute:
+  # Every chapter runs on every build: the book is a test.
+  execute_notebooks: force
+  timeout: 900
+  allow_errors: false
+  exclude_patterns: []
+
+parse:
+  myst_enable_extensions: [amsmath, colon_fence, deflist, dollarmath, substitution]
+
+bibtex_bibfiles:
+  - book/references.bib
+
+html:
+  use_issues_button: false
+  use_repository_button: false
+  home_page_in_navbar: true
+
+latex:
+  latex_documents:
+    targetname: book.tex
+
+sphinx:
+  extra_extensions:
+    - sphinx_exercise
+  config:
+    # MathJax 3 comes from the npm registry at build time (`make book`) and is served
+    # from the site itself, so math renders with no network.
+    mathjax_path: tex-chtml.js
+    html_static_path: [".cache/npm/node_modules/mathjax/es5"]
+    # stderr in a cell (warnings, library chatter) becomes a Sphinx warning, and
+    # warnings fail the build (-W).
+    nb_output_stderr: warn
+    nb_execution_raise_on_error: true
+    nb_merge_streams: true
+    bibtex_reference_style: author_year
+    suppress_warnings: ["mystnb.unknown_mime_type"]

@@ -1,0 +1,1 @@
+"""Estimators that need no fusion: odometry (thesis Eq. 1-8) and encoder speed (Eq. 12-18)."""

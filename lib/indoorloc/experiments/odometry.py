@@ -1,0 +1,60 @@
+"""Odometry chapter (thesis Sec. 2.1.2.1, Eq. 1-7): integration error and the two conventions."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..estimators.odometry import INTEGRATION_METHODS, integrate, integrate_thesis_eq3_4
+from ..geometry import standard_to_thesis, thesis_to_standard
+from . import register
+
+
+def arc_endpoint_error(
+    radius_m: float = 1.0, speed_m_s: float = 0.3, dt_s: float = 0.1, method: str = "exact"
+) -> float:
+    """Distance (m) between the dead-reckoned and the true end of a half circle.
+
+    The robot starts at the origin facing +x and drives a left-turning semicircle of
+    ``radius_m`` sampled every ``dt_s``; the true end is (0, 2 R). (A *full* circle is
+    no test: every scheme turns it into a regular polygon, which closes.)
+    """
+    duration_s = np.pi * radius_m / speed_m_s
+    n = max(1, round(duration_s / dt_s))
+    dt = duration_s / n
+    poses = integrate(
+        np.full(n, speed_m_s * dt), np.full(n, speed_m_s / radius_m * dt), method=method
+    )
+    return float(np.hypot(poses[-1, 0], poses[-1, 1] - 2.0 * radius_m))
+
+
+def endpoint_table(
+    dts_s=(0.01, 0.03, 0.1, 0.3, 1.0), radius_m: float = 1.0, speed_m_s: float = 0.3
+):
+    """Semicircle end-point error of every integration scheme for several sampling periods."""
+    return {
+        m: [arc_endpoint_error(radius_m, speed_m_s, dt, m) for dt in dts_s]
+        for m in INTEGRATION_METHODS
+    }
+
+
+def thesis_convention_agreement(seed: int = 0, n: int = 2000, dt_s: float = 0.05) -> float:
+    """Largest pose difference between Eq. 3-4 in the thesis's frame and ours (converted)."""
+    rng = np.random.default_rng(seed)
+    v = np.abs(rng.normal(0.2, 0.1, n))
+    w = rng.normal(0.0, 0.4, n)
+    pose0_std = np.array([0.3, -0.2, 0.7])
+    ours = integrate(v * dt_s, w * dt_s, pose0_std, method="thesis")
+    theirs = thesis_to_standard(integrate_thesis_eq3_4(v, w, dt_s, standard_to_thesis(pose0_std)))
+    d = ours - theirs
+    d[:, 2] = np.angle(np.exp(1j * d[:, 2]))
+    return float(np.abs(d).max())
+
+
+@register("odometry-integration", "dead-reckoning schemes on a half circle (Eq. 3-7)")
+def odometry_integration(seed: int = 0, seeds: int = 1, quick: bool = False) -> dict:
+    dts = (0.03, 0.3, 1.0) if quick else (0.01, 0.03, 0.1, 0.3, 1.0)
+    return {
+        "dt_s": list(dts),
+        "endpoint_error_m": endpoint_table(dts),
+        "thesis_convention_max_difference": thesis_convention_agreement(seed),
+    }

@@ -1,0 +1,29 @@
+"""Problems found in a log, each naming the file, the line and the field."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+
+@dataclass(frozen=True)
+class LogProblem:
+    """One thing wrong with a log. ``line`` is 1-based (the CSV header is line 1)."""
+
+    file: str
+    line: int | None
+    field: str | None
+    message: str
+
+    def __str__(self) -> str:
+        where = self.file if self.line is None else f"{self.file}:{self.line}"
+        return (
+            f"{where}: {self.field}: {self.message}" if self.field else f"{where}: {self.message}"
+        )
+
+
+class LogFormatError(ValueError):
+    """A log that cannot be read as it is; carries every problem found, not only the first."""
+
+    def __init__(self, problems: list[LogProblem]):
+        self.problems = list(problems)
+        super().__init__("\n".join(str(p) for p in self.problems))

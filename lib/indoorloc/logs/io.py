@@ -1,0 +1,138 @@
+"""Read and write logs; iterate over their messages in time order."""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import NamedTuple
+
+import numpy as np
+import pandas as pd
+import tomli_w
+
+from ..geometry import Pose
+from ..robot import DiffDriveParams
+from .errors import LogFormatError, LogProblem
+from .schema import FORMAT_VERSION, STREAMS
+from .validate import check_motion_present, read_csv_checked, read_meta_checked
+
+__all__ = ["Log", "Message", "check_log", "read_log", "write_log"]
+
+CSV_FLOAT_FORMAT = "%.15g"  # round-trips epoch-second time stamps to the microsecond
+
+
+class Message(NamedTuple):
+    """One row of one stream: what an online estimator consumes."""
+
+    t_s: float
+    stream: str
+    data: dict
+
+
+@dataclass
+class Log:
+    """A log in memory: ``meta`` (the parsed ``meta.toml``) and one frame per stream."""
+
+    meta: dict = field(default_factory=lambda: {"format_version": FORMAT_VERSION})
+    streams: dict[str, pd.DataFrame] = field(default_factory=dict)
+    path: Path | None = None
+
+    def __getattr__(self, name: str) -> pd.DataFrame | None:
+        # log.gyro, log.beacon, ...: the stream's frame, or None when the log lacks it.
+        if name in STREAMS:
+            return self.__dict__.get("streams", {}).get(name)
+        raise AttributeError(name)
+
+    @property
+    def robot(self) -> DiffDriveParams | None:
+        robot = self.meta.get("robot")
+        return DiffDriveParams.from_dict(robot) if robot else None
+
+    def mount(self, sensor: str) -> Pose:
+        """Mounting pose of ``sensor`` in the base frame (identity when not given)."""
+        m = self.meta.get("sensors", {}).get(sensor, {}).get("mount")
+        return Pose(m["x_m"], m["y_m"], m["theta_rad"]) if m else Pose()
+
+    def messages(self, streams: tuple[str, ...] | None = None) -> Iterator[Message]:
+        """Every timed row of the chosen streams, in time order.
+
+        Ties keep the order of ``streams`` (by default the schema's order: motion
+        before gyro before absolute fixes), then file order, so replays are repeatable.
+        """
+        names = [s for s in (streams or tuple(STREAMS)) if s in self.streams and STREAMS[s].timed]
+        frames = [self.streams[s] for s in names]
+        if not frames:
+            return
+        t = np.concatenate([f["t"].to_numpy(dtype=float) for f in frames])
+        which = np.concatenate([np.full(len(f), i) for i, f in enumerate(frames)])
+        row = np.concatenate([np.arange(len(f)) for f in frames])
+        order = np.lexsort((row, which, t))
+        records = [f.to_dict("records") for f in frames]
+        for k in order:
+            yield Message(float(t[k]), names[which[k]], records[which[k]][row[k]])
+
+
+def check_log(path: str | Path) -> tuple[Log | None, list[LogProblem]]:
+    """Read a log directory and return it with every problem found (never raises on content)."""
+    path = Path(path)
+    if not path.is_dir():
+        return None, [LogProblem(str(path), None, None, "not a directory (a log is a directory)")]
+    meta, problems = read_meta_checked(path / "meta.toml")
+    streams: dict[str, pd.DataFrame] = {}
+    for name, stream in STREAMS.items():
+        f = path / stream.file
+        if not f.exists():
+            continue
+        frame, stream_problems = read_csv_checked(f, stream)
+        problems += stream_problems
+        if frame is not None:
+            streams[name] = frame
+    present = {s for s in STREAMS if (path / STREAMS[s].file).exists()}
+    problems += check_motion_present(present)
+    if "landmark_obs" in present:
+        problems += _check_landmark_ids(streams)
+    return Log(meta or {}, streams, path), problems
+
+
+def _check_landmark_ids(streams) -> list[LogProblem]:
+    obs = streams.get("landmark_obs")
+    if obs is None:
+        return []
+    if "landmarks" not in streams:
+        return [LogProblem("landmark_obs.csv", None, "landmark_id", "landmarks.csv is missing")]
+    known = set(streams["landmarks"]["landmark_id"].tolist())
+    ids = obs["landmark_id"].to_numpy()
+    unknown = [i for i, v in enumerate(ids) if v not in known]
+    return [
+        LogProblem(
+            "landmark_obs.csv", i + 2, "landmark_id", f"no landmark {ids[i]} in landmarks.csv"
+        )
+        for i in unknown[:20]
+    ]
+
+
+def read_log(path: str | Path) -> Log:
+    """Read a log directory, raising :class:`LogFormatError` listing every problem."""
+    log, problems = check_log(path)
+    if problems:
+        raise LogFormatError([_prefixed(p, Path(path)) for p in problems])
+    return log
+
+
+def _prefixed(p: LogProblem, root: Path) -> LogProblem:
+    file = p.file if p.file.startswith("(") or "/" in p.file else str(root / p.file)
+    return LogProblem(file, p.line, p.field, p.message)
+
+
+def write_log(log: Log, path: str | Path) -> Path:
+    """Write ``log`` as a directory (created if needed); returns the path."""
+    path = Path(path)
+    path.mkdir(parents=True, exist_ok=True)
+    meta = {"format_version": FORMAT_VERSION, **log.meta}
+    (path / "meta.toml").write_text(tomli_w.dumps(meta), encoding="utf-8")
+    for name, frame in log.streams.items():
+        if name not in STREAMS:
+            raise ValueError(f"unknown stream {name!r}; known: {', '.join(STREAMS)}")
+        frame.to_csv(path / STREAMS[name].file, index=False, float_format=CSV_FLOAT_FORMAT)
+    return path

@@ -1,0 +1,377 @@
+"""Checks a log must pass before anything reads it.
+
+Every problem names the file, the line and the field (:class:`LogProblem`). The
+checks never stop at the first problem and never drop data: a stream that fails is
+reported, not repaired. Heuristics that catch common unit mistakes (ms or ns for s,
+degrees for radians, millimetres for metres) report what they saw so the user can
+decide.
+"""
+
+from __future__ import annotations
+
+import csv
+import difflib
+import math
+import re
+import tomllib
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from ..robot import DiffDriveParams
+from .errors import LogProblem
+from .schema import (
+    FORMAT_VERSION,
+    MOTION_STREAMS,
+    MOUNT_FIELDS,
+    STREAMS,
+    WHEEL_LAYOUTS,
+    Stream,
+)
+
+# Streams sampled fast enough that a median step above this means "not seconds".
+HIGH_RATE_STREAMS = ("odometry", "wheels", "gyro", "ground_truth")
+MAX_MEDIAN_DT_S = 2.0
+EPOCH_MS_MIN = 1e11  # seconds since 1970 stay below this until the year 5138
+EPOCH_NS_MIN = 1e14
+MAX_HEADING_RAD = 2.0 * math.pi + 1e-6  # headings are wrapped, or at most one turn
+MAX_BEARING_RAD = math.pi + 1e-6
+MAX_RATE_RAD_S = 15.0  # no ground robot of this kind turns faster than ~860 deg/s
+ROBOT_LENGTH_LIMITS_M = (0.01, 3.0)
+
+
+def read_csv_checked(path: Path, stream: Stream) -> tuple[pd.DataFrame | None, list[LogProblem]]:
+    """Parse one stream file; return the frame (None if unusable) and its problems."""
+    name = path.name
+    problems: list[LogProblem] = []
+    try:
+        text = path.read_text(encoding="utf-8")
+    except UnicodeDecodeError as exc:
+        return None, [LogProblem(name, None, None, f"not UTF-8 text ({exc.reason})")]
+    if not text.strip():
+        return None, [LogProblem(name, None, None, "empty file (no header, no data)")]
+    rows = list(csv.reader(text.splitlines()))
+    header = [h.strip() for h in rows[0]]
+    problems += _check_header(name, header, stream)
+    if any(p.line == 1 and "missing" in p.message for p in problems):
+        return None, problems
+    data = rows[1:]
+    if not data:
+        return None, [*problems, LogProblem(name, None, None, "no data rows after the header")]
+    good: list[list[str]] = []
+    for i, row in enumerate(data, start=2):
+        if not row or (len(row) == 1 and not row[0].strip()):
+            problems.append(LogProblem(name, i, None, "blank line"))
+            continue
+        if len(row) != len(header):
+            last = " (truncated file?)" if i == len(rows) else ""
+            problems.append(
+                LogProblem(name, i, None, f"expected {len(header)} fields, found {len(row)}{last}")
+            )
+            continue
+        good.append([v.strip() for v in row])
+    frame = pd.DataFrame(good, columns=header)
+    lines = np.array([i for i, r in enumerate(data, start=2) if r and len(r) == len(header)])
+    lines = lines[: len(frame)]
+    out = {}
+    for col in header:
+        spec = stream.column(col)
+        raw = frame[col]
+        if spec is None or spec.kind == "str":
+            out[col] = raw
+            continue
+        values, col_problems = _parse_numeric(name, col, raw, lines, spec.kind, spec.required)
+        problems += col_problems
+        out[col] = values
+    parsed = pd.DataFrame(out)
+    problems += _check_values(name, stream, parsed, lines)
+    return parsed, problems
+
+
+def _check_header(name: str, header: list[str], stream: Stream) -> list[LogProblem]:
+    problems = []
+    known = [c.name for c in stream.columns]
+    if len(set(header)) != len(header):
+        dup = sorted({h for h in header if header.count(h) > 1})
+        problems.append(LogProblem(name, 1, dup[0], "column appears more than once"))
+    for col in header:
+        if col in known:
+            continue
+        close = difflib.get_close_matches(col, known, n=1, cutoff=0.75)
+        if close and close[0] not in header:
+            problems.append(LogProblem(name, 1, col, f"unknown column: did you mean {close[0]!r}?"))
+    required = list(stream.required_columns)
+    if stream.name == "wheels" and not any(all(c in header for c in lay) for lay in WHEEL_LAYOUTS):
+        required += [c for c in WHEEL_LAYOUTS[0] if c not in header]
+    for col in required:
+        if col not in header:
+            problems.append(
+                LogProblem(name, 1, col, f"missing column (header: {','.join(header)})")
+            )
+    return problems
+
+
+def _parse_numeric(name, col, raw: pd.Series, lines, kind: str, required: bool):
+    problems = []
+    empty = raw.eq("")
+    values = pd.to_numeric(raw.where(~empty), errors="coerce").to_numpy(dtype=float)
+    bad_text = np.isnan(values) & ~empty.to_numpy() & ~raw.str.lower().isin(["nan"]).to_numpy()
+    for i in np.flatnonzero(bad_text)[:20]:
+        problems.append(LogProblem(name, int(lines[i]), col, f"not a number: {raw.iloc[i]!r}"))
+    nan = np.isnan(values) & ~bad_text & (~empty.to_numpy() | required)
+    for i in np.flatnonzero(nan)[:20]:
+        what = "empty value" if raw.iloc[i] == "" else "NaN"
+        problems.append(LogProblem(name, int(lines[i]), col, f"{what} in a required column"))
+    inf = np.isinf(values)
+    for i in np.flatnonzero(inf)[:20]:
+        problems.append(LogProblem(name, int(lines[i]), col, f"infinite value {raw.iloc[i]!r}"))
+    if kind == "int":
+        frac = np.isfinite(values) & (values != np.round(values))
+        for i in np.flatnonzero(frac)[:20]:
+            problems.append(
+                LogProblem(name, int(lines[i]), col, f"expected an integer, found {raw.iloc[i]!r}")
+            )
+        if not (frac.any() or np.isnan(values).any()):
+            return pd.Series(values.astype(np.int64)), problems
+    return pd.Series(values), problems
+
+
+def _check_values(name: str, stream: Stream, frame: pd.DataFrame, lines) -> list[LogProblem]:
+    problems = []
+    if stream.timed and "t" in frame:
+        t = frame["t"].to_numpy(dtype=float)
+        finite = np.isfinite(t)
+        if finite.any():
+            problems += _check_time(name, stream, t, finite, lines)
+    for col in frame.columns:
+        spec = stream.column(col)
+        if spec is None or not (spec.angle or spec.rate):
+            continue
+        v = np.abs(frame[col].to_numpy(dtype=float))
+        v = v[np.isfinite(v)]
+        if not v.size:
+            continue
+        limit = (
+            MAX_RATE_RAD_S
+            if spec.rate
+            else MAX_BEARING_RAD
+            if col == "bearing"
+            else MAX_HEADING_RAD
+        )
+        if v.max() > limit:
+            i = int(np.flatnonzero(np.abs(frame[col].to_numpy(dtype=float)) > limit)[0])
+            unit = "deg/s" if spec.rate else "degrees"
+            problems.append(
+                LogProblem(
+                    name,
+                    int(lines[i]),
+                    col,
+                    f"|value| up to {v.max():.4g} exceeds {limit:.4g} {spec.unit}: "
+                    f"is this column in {unit}? It must be in {spec.unit}",
+                )
+            )
+    return problems
+
+
+def _check_time(name, stream, t, finite, lines) -> list[LogProblem]:
+    problems = []
+    tf = t[finite]
+    if np.nanmax(np.abs(tf)) >= EPOCH_NS_MIN:
+        problems.append(
+            LogProblem(
+                name, int(lines[0]), "t", f"time {tf[0]:.6g} looks like nanoseconds; use seconds"
+            )
+        )
+        return problems
+    if np.nanmax(np.abs(tf)) >= EPOCH_MS_MIN:
+        problems.append(
+            LogProblem(
+                name, int(lines[0]), "t", f"time {tf[0]:.6g} looks like milliseconds; use seconds"
+            )
+        )
+        return problems
+    dt = np.diff(t)
+    back = np.flatnonzero(dt < 0)
+    for i in back[:20]:
+        problems.append(
+            LogProblem(
+                name, int(lines[i + 1]), "t", f"time goes backwards ({t[i]:.9g} -> {t[i + 1]:.9g})"
+            )
+        )
+    if stream.strictly_increasing:
+        for i in np.flatnonzero(dt == 0)[:20]:
+            problems.append(LogProblem(name, int(lines[i + 1]), "t", f"time repeats ({t[i]:.9g})"))
+    if stream.name in HIGH_RATE_STREAMS and dt.size >= 3:
+        med = float(np.median(dt[dt > 0])) if (dt > 0).any() else 0.0
+        if med > MAX_MEDIAN_DT_S:
+            problems.append(
+                LogProblem(
+                    name,
+                    int(lines[1]),
+                    "t",
+                    f"median time step {med:.4g} s is too long for this stream: "
+                    "are the times in milliseconds?",
+                )
+            )
+    return problems
+
+
+# --------------------------------------------------------------------------- meta.toml
+
+
+def read_meta_checked(path: Path) -> tuple[dict | None, list[LogProblem]]:
+    name = path.name
+    if not path.exists():
+        return None, [LogProblem(name, None, None, "missing (every log needs meta.toml)")]
+    text = path.read_text(encoding="utf-8", errors="replace")
+    try:
+        meta = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        m = re.search(r"line (\d+)", str(exc))
+        return None, [
+            LogProblem(name, int(m.group(1)) if m else None, None, f"not valid TOML: {exc}")
+        ]
+    problems = []
+    version = meta.get("format_version")
+    if version is None:
+        problems.append(LogProblem(name, None, "format_version", "missing field"))
+    elif not isinstance(version, int) or isinstance(version, bool):
+        problems.append(
+            LogProblem(
+                name,
+                _toml_line(text, None, "format_version"),
+                "format_version",
+                f"must be an integer, found {version!r}",
+            )
+        )
+    elif version > FORMAT_VERSION:
+        problems.append(
+            LogProblem(
+                name,
+                _toml_line(text, None, "format_version"),
+                "format_version",
+                f"version {version} is newer than this reader ({FORMAT_VERSION})",
+            )
+        )
+    robot = meta.get("robot", {})
+    if not isinstance(robot, dict):
+        problems.append(
+            LogProblem(name, _toml_line(text, None, "robot"), "robot", "must be a table")
+        )
+        robot = {}
+    problems += _check_robot(name, text, robot)
+    sensors = meta.get("sensors", {})
+    if not isinstance(sensors, dict):
+        problems.append(LogProblem(name, None, "sensors", "must be a table of sensor tables"))
+        sensors = {}
+    for sensor, spec in sensors.items():
+        problems += _check_sensor(name, text, sensor, spec)
+    return meta, problems
+
+
+def _check_robot(name: str, text: str, robot: dict) -> list[LogProblem]:
+    problems = []
+    fields = DiffDriveParams.__dataclass_fields__
+    for key, value in robot.items():
+        line = _toml_line(text, "robot", key)
+        field = f"robot.{key}"
+        if key not in fields or key == "extras":
+            close = difflib.get_close_matches(key, list(fields), n=1, cutoff=0.6)
+            hint = f" (did you mean {close[0]!r}? units go in the name)" if close else ""
+            problems.append(LogProblem(name, line, field, f"unknown robot parameter{hint}"))
+            continue
+        if not isinstance(value, int | float) or isinstance(value, bool):
+            problems.append(LogProblem(name, line, field, f"must be a number, found {value!r}"))
+            continue
+        if key.endswith("_m") and not (
+            ROBOT_LENGTH_LIMITS_M[0] <= value <= ROBOT_LENGTH_LIMITS_M[1]
+        ):
+            unit = " (millimetres?)" if value > ROBOT_LENGTH_LIMITS_M[1] else ""
+            problems.append(
+                LogProblem(
+                    name, line, field, f"{value!r} m is not a plausible length{unit}; use metres"
+                )
+            )
+        elif value <= 0:
+            problems.append(LogProblem(name, line, field, f"must be positive, found {value!r}"))
+    return problems
+
+
+def _check_sensor(name: str, text: str, sensor: str, spec) -> list[LogProblem]:
+    section = f"sensors.{sensor}"
+    if not isinstance(spec, dict):
+        return [LogProblem(name, None, section, "must be a table")]
+    mount = spec.get("mount")
+    if mount is None:
+        return [
+            LogProblem(
+                name,
+                _toml_line(text, section, None),
+                f"{section}.mount",
+                f"missing; give {', '.join(MOUNT_FIELDS)}",
+            )
+        ]
+    if not isinstance(mount, dict):
+        return [
+            LogProblem(
+                name, _toml_line(text, section, "mount"), f"{section}.mount", "must be a table"
+            )
+        ]
+    problems = []
+    for key in MOUNT_FIELDS:
+        if key not in mount:
+            problems.append(
+                LogProblem(
+                    name,
+                    _toml_line(text, section, "mount"),
+                    f"{section}.mount.{key}",
+                    "missing field",
+                )
+            )
+    for key, value in mount.items():
+        field = f"{section}.mount.{key}"
+        line = _toml_line(text, section, "mount") or _toml_line(text, f"{section}.mount", key)
+        if key not in MOUNT_FIELDS:
+            close = difflib.get_close_matches(key, MOUNT_FIELDS, n=1, cutoff=0.5)
+            hint = f" (did you mean {close[0]!r}?)" if close else ""
+            problems.append(LogProblem(name, line, field, f"unknown field{hint}"))
+        elif not isinstance(value, int | float) or isinstance(value, bool):
+            problems.append(LogProblem(name, line, field, f"must be a number, found {value!r}"))
+        elif key == "theta_rad" and abs(value) > MAX_HEADING_RAD:
+            problems.append(LogProblem(name, line, field, f"{value!r} rad: degrees? use radians"))
+        elif key != "theta_rad" and abs(value) > ROBOT_LENGTH_LIMITS_M[1]:
+            problems.append(LogProblem(name, line, field, f"{value!r} m: millimetres? use metres"))
+    return problems
+
+
+def _toml_line(text: str, section: str | None, key: str | None) -> int | None:
+    """1-based line of ``key`` in ``[section]`` (or the section header); None if unsure."""
+    current = None
+    header_line = None
+    for i, line in enumerate(text.splitlines(), start=1):
+        s = line.strip()
+        m = re.match(r"^\[+\s*([^\]]+?)\s*\]+", s)
+        if m:
+            current = m.group(1)
+            if current == section:
+                header_line = i
+            continue
+        if key is None:
+            continue
+        if current == section and re.match(rf"^{re.escape(key)}\s*=", s):
+            return i
+        if (
+            section
+            and current is None
+            and re.match(rf"^{re.escape(section)}\.{re.escape(key)}\s*=", s)
+        ):
+            return i
+    return header_line
+
+
+def check_motion_present(present: set[str]) -> list[LogProblem]:
+    if present.isdisjoint(MOTION_STREAMS):
+        files = " or ".join(STREAMS[s].file for s in MOTION_STREAMS)
+        return [LogProblem("(log)", None, None, f"no source of motion: need {files}")]
+    return []
