@@ -1,0 +1,170 @@
+"""What every localization method shares: an online interface and a batch runner.
+
+The thesis's client consumed sensor streams live (Sec. 3.2), so every method here is
+*online*: :meth:`Estimator.process` takes one :class:`~indoorloc.logs.Message` at a
+time, in time order. :func:`localize` replays a log through that same method, so a batch
+run and a live run give identical results by construction.
+
+Late messages (time stamp before the last one processed, beyond
+:data:`LATE_TOLERANCE_S`) are not applied: they are counted in ``Estimator.late`` and
+skipped. Non-finite measurements are rejected with a :class:`RuntimeWarning` and never
+reach the state (``Estimator.rejected``).
+"""
+
+from __future__ import annotations
+
+import math
+import warnings
+from abc import ABC, abstractmethod
+from collections.abc import Callable
+from typing import ClassVar
+
+import numpy as np
+import pandas as pd
+
+from ..logs import Log, Message
+from ..robot import PIONEER_3DX, DiffDriveParams
+
+__all__ = [
+    "LATE_TOLERANCE_S",
+    "Estimator",
+    "estimate_frame",
+    "localize",
+    "make",
+    "method_names",
+    "register_method",
+    "start_pose",
+]
+
+LATE_TOLERANCE_S = 1e-9
+"""A message this much older than the last one processed counts as late."""
+
+COV_COLUMNS = ("cov_xx", "cov_xy", "cov_xt", "cov_yy", "cov_yt", "cov_tt")
+
+
+class Estimator(ABC):
+    """An online pose estimator for a differential-drive robot.
+
+    Subclasses implement ``on_<stream>(t_s, data)`` for the streams they use
+    (``on_wheels``, ``on_odometry``, ``on_gyro``, ``on_beacon``, ``on_landmark_obs``) and
+    the :attr:`pose` / :attr:`cov` properties. Streams without a handler are ignored.
+    """
+
+    name: ClassVar[str] = "estimator"
+
+    def __init__(self, robot: DiffDriveParams | None = None, meta: dict | None = None):
+        self.robot = robot or PIONEER_3DX
+        self.meta = meta or {}
+        self.t_s: float | None = None
+        self.late: list[Message] = []
+        self.rejected: list[Message] = []
+
+    # --- lifecycle -------------------------------------------------------------------
+    @abstractmethod
+    def start(self, t_s: float, pose0, cov0=None) -> None:
+        """Initialise at time ``t_s`` with pose ``pose0`` (x_m, y_m, theta_rad)."""
+
+    @property
+    @abstractmethod
+    def pose(self) -> np.ndarray:
+        """Current pose estimate (3,), standard convention."""
+
+    @property
+    def cov(self) -> np.ndarray:
+        """Pose covariance (3, 3); NaN where a method keeps none (e.g. plain odometry)."""
+        return np.full((3, 3), np.nan)
+
+    def process(self, msg: Message) -> bool:
+        """Apply one message; return whether it was used."""
+        if self.t_s is not None and msg.t_s < self.t_s - LATE_TOLERANCE_S:
+            self.late.append(msg)
+            return False
+        handler: Callable | None = getattr(self, f"on_{msg.stream}", None)
+        if handler is None:
+            return False
+        if not all(_finite(v) for v in msg.data.values()):
+            self.rejected.append(msg)
+            warnings.warn(
+                f"{self.name}: rejected non-finite {msg.stream} message at t={msg.t_s!r}",
+                RuntimeWarning,
+                stacklevel=2,
+            )
+            return False
+        used = handler(msg.t_s, msg.data)
+        self.t_s = msg.t_s if self.t_s is None else max(self.t_s, msg.t_s)
+        return used is not False
+
+
+def _finite(v) -> bool:
+    return not isinstance(v, float) or math.isfinite(v)
+
+
+_METHODS: dict[str, Callable[..., Estimator]] = {}
+
+
+def register_method(name: str):
+    """Class decorator: make an estimator available as ``make(name, ...)`` and on the CLI."""
+
+    def wrap(cls):
+        cls.name = name
+        _METHODS[name] = cls
+        return cls
+
+    return wrap
+
+
+def method_names() -> list[str]:
+    return sorted(_METHODS)
+
+
+def make(name: str, log: Log | None = None, **kwargs) -> Estimator:
+    """Build method ``name`` for ``log`` (robot parameters and mounts from its meta)."""
+    try:
+        cls = _METHODS[name]
+    except KeyError:
+        raise KeyError(f"no method {name!r}; known: {', '.join(method_names())}") from None
+    robot = (log.robot if log is not None else None) or PIONEER_3DX
+    return cls(robot=robot, meta=(log.meta if log is not None else None), **kwargs)
+
+
+def start_pose(log: Log) -> tuple[float, np.ndarray]:
+    """Start time and pose: the first ground-truth pose if any, else the origin.
+
+    The thesis starts every run at a surveyed home pose (0, 0, 0) (Sec. 4.9.3); a
+    reference's first sample plays that role for logs that have one.
+    """
+    t0 = min(float(f["t"].iloc[0]) for n, f in log.streams.items() if "t" in f and len(f))
+    gt = log.ground_truth
+    if gt is not None and len(gt):
+        return t0, gt[["x", "y", "theta"]].iloc[0].to_numpy(dtype=float)
+    return t0, np.zeros(3)
+
+
+def localize(
+    log: Log,
+    method: str | Estimator,
+    pose0=None,
+    cov0=None,
+    streams: tuple[str, ...] | None = None,
+    **kwargs,
+) -> pd.DataFrame:
+    """Replay ``log`` through an estimator, one message at a time.
+
+    Returns one row per used message: t, x, y, theta and the six distinct entries of
+    the pose covariance (:data:`COV_COLUMNS`).
+    """
+    est = make(method, log, **kwargs) if isinstance(method, str) else method
+    t0, p0 = start_pose(log)
+    est.start(t0, p0 if pose0 is None else np.asarray(pose0, dtype=float), cov0)
+    rows = []
+    for msg in log.messages(streams):
+        if est.process(msg):
+            p, c = est.pose, est.cov
+            rows.append(
+                (msg.t_s, p[0], p[1], p[2], c[0, 0], c[0, 1], c[0, 2], c[1, 1], c[1, 2], c[2, 2])
+            )
+    return estimate_frame(rows)
+
+
+def estimate_frame(rows) -> pd.DataFrame:
+    return pd.DataFrame(rows, columns=["t", "x", "y", "theta", *COV_COLUMNS])
