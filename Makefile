@@ -29,7 +29,7 @@ $(MATHJAX)/package.json:
 
 _build/html/index.html: $(STAMP) $(MATHJAX)/package.json $(BOOK_SOURCES)
 	rm -rf _build/html _build/.doctrees
-	MPLBACKEND=Agg $(BIN)/jupyter-book build . --config book/_config.yml --toc book/_toc.yml \
+	$(BIN)/jupyter-book build . --config book/_config.yml --toc book/_toc.yml \
 		-W -n --keep-going
 	test -f $@
 
@@ -47,7 +47,7 @@ chromium:
 		  DEBIAN_FRONTEND=noninteractive $$SUDO apt-get install -y -qq chromium chromium-driver >/dev/null; }
 
 test: lint book chromium
-	$(BIN)/python -m pytest -n 2
+	INDOORLOC_REQUIRE_BOOK=1 $(BIN)/python -m pytest -n 2
 
 notebooks: $(STAMP)
 	$(BIN)/jupytext --to ipynb $(NOTEBOOKS)

@@ -4,8 +4,14 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..estimators.odometry import INTEGRATION_METHODS, integrate, integrate_thesis_eq3_4
+from ..estimators.odometry import (
+    INTEGRATION_METHODS,
+    integrate,
+    integrate_thesis_eq3_4,
+    wheel_travel_to_motion,
+)
 from ..geometry import standard_to_thesis, thesis_to_standard
+from ..robot import PIONEER_3DX, DiffDriveParams
 from . import register
 
 
@@ -58,3 +64,57 @@ def odometry_integration(seed: int = 0, seeds: int = 1, quick: bool = False) -> 
         "endpoint_error_m": endpoint_table(dts),
         "thesis_convention_max_difference": thesis_convention_agreement(seed),
     }
+
+
+def square_wheel_angles(side_m: float, robot: DiffDriveParams, clockwise: bool = False, steps=50):
+    """Wheel rotation increments (rad) that drive a square with on-the-spot turns.
+
+    Planned with the *nominal* robot, as a real controller would: each side turns both
+    wheels by ``side / r``; each corner turns them by ``-/+ (b / 2) (pi / 2) / r``.
+    Returns arrays (left, right) of per-step increments.
+    """
+    r = robot.wheel_radius_m
+    straight = np.full(steps, side_m / r / steps)
+    corner = np.full(steps, (robot.wheelbase_m / 2.0) * (np.pi / 2.0) / r / steps)
+    sign = -1.0 if clockwise else 1.0
+    left, right = [], []
+    for _ in range(4):
+        left += [straight, -sign * corner]
+        right += [straight, sign * corner]
+    return np.concatenate(left), np.concatenate(right)
+
+
+def wheel_angles_to_poses(dphi_left, dphi_right, robot: DiffDriveParams, epsilon: float = 1.0):
+    """Poses a robot with these wheel diameters and wheelbase reaches from wheel rotations."""
+    du_l = np.asarray(dphi_left) * robot.left_diameter_m / 2.0
+    du_r = np.asarray(dphi_right) * robot.right_diameter_m / 2.0
+    dp, dth = wheel_travel_to_motion(du_l, du_r, robot.wheelbase_m, epsilon)
+    return integrate(dp, dth)
+
+
+def systematic_error_demo(
+    side_m: float = 4.0, wheelbase_error: float = 0.03, diameter_mismatch: float = 0.005
+) -> dict:
+    """A 4 m square driven by a robot whose true geometry differs from the nominal one.
+
+    Returns the true path (from the true geometry) and the odometry path (nominal
+    geometry, same wheel rotations) for both directions, plus the return errors.
+    """
+    nominal = PIONEER_3DX
+    d = nominal.wheel_diameter_m
+    true = nominal.with_(
+        wheelbase_m=nominal.wheelbase_m * (1.0 + wheelbase_error),
+        wheel_diameter_left_m=d * (1.0 - diameter_mismatch / 2.0),
+        wheel_diameter_right_m=d * (1.0 + diameter_mismatch / 2.0),
+    )
+    out = {}
+    for name, cw in (("ccw", False), ("cw", True)):
+        left, right = square_wheel_angles(side_m, nominal, clockwise=cw)
+        truth = wheel_angles_to_poses(left, right, true)
+        odom = wheel_angles_to_poses(left, right, nominal)
+        out[name] = {
+            "truth": truth,
+            "odometry": odom,
+            "return_error_m": float(np.hypot(*(truth[-1, :2] - odom[-1, :2]))),
+        }
+    return out

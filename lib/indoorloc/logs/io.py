@@ -19,8 +19,6 @@ from .validate import check_motion_present, read_csv_checked, read_meta_checked
 
 __all__ = ["Log", "Message", "check_log", "read_log", "write_log"]
 
-CSV_FLOAT_FORMAT = "%.15g"  # round-trips epoch-second time stamps to the microsecond
-
 
 class Message(NamedTuple):
     """One row of one stream: what an online estimator consumes."""
@@ -134,5 +132,6 @@ def write_log(log: Log, path: str | Path) -> Path:
     for name, frame in log.streams.items():
         if name not in STREAMS:
             raise ValueError(f"unknown stream {name!r}; known: {', '.join(STREAMS)}")
-        frame.to_csv(path / STREAMS[name].file, index=False, float_format=CSV_FLOAT_FORMAT)
+        # pandas writes the shortest repr that round-trips each float exactly.
+        frame.to_csv(path / STREAMS[name].file, index=False)
     return path

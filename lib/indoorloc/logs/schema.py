@@ -134,3 +134,17 @@ MOTION_STREAMS = ("odometry", "wheels")
 META_REQUIRED = {"format_version": int}
 META_SECTIONS = ("robot", "sensors", "source")
 MOUNT_FIELDS = ("x_m", "y_m", "theta_rad")
+
+
+def schema_markdown() -> str:
+    """The schema as a Markdown table (the book's appendix renders this)."""
+    lines = [
+        "| file | column | unit | required | description |",
+        "|---|---|---|---|---|",
+    ]
+    for stream in STREAMS.values():
+        for i, c in enumerate(stream.columns):
+            file = f"`{stream.file}`" if i == 0 else ""
+            req = "yes" if c.required else "optional"
+            lines.append(f"| {file} | `{c.name}` | {c.unit} | {req} | {c.description} |")
+    return "\n".join(lines)

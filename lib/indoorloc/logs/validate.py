@@ -78,8 +78,10 @@ def read_csv_checked(path: Path, stream: Stream) -> tuple[pd.DataFrame | None, l
     for col in header:
         spec = stream.column(col)
         raw = frame[col]
-        if spec is None or spec.kind == "str":
-            out[col] = raw
+        if spec is None:
+            # Not in the schema: kept, as numbers when every value is one, else as text.
+            numeric = pd.to_numeric(raw, errors="coerce")
+            out[col] = raw if numeric.isna().any() else numeric
             continue
         values, col_problems = _parse_numeric(name, col, raw, lines, spec.kind, spec.required)
         problems += col_problems
@@ -229,9 +231,9 @@ def read_meta_checked(path: Path) -> tuple[dict | None, list[LogProblem]]:
         meta = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         m = re.search(r"line (\d+)", str(exc))
-        return None, [
-            LogProblem(name, int(m.group(1)) if m else None, None, f"not valid TOML: {exc}")
-        ]
+        # tomllib reports an unfinished document "at end of document": its last line.
+        line = int(m.group(1)) if m else max(1, len(text.splitlines()))
+        return None, [LogProblem(name, line, None, f"not valid TOML: {exc}")]
     problems = []
     version = meta.get("format_version")
     if version is None:

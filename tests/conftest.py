@@ -1,0 +1,26 @@
+"""Shared fixtures: small valid logs to damage, and the CLI run in-process."""
+
+from __future__ import annotations
+
+import pytest
+from log_fixtures import make_valid_log
+
+from indoorloc.cli.main import main
+from indoorloc.logs import write_log
+
+
+@pytest.fixture
+def valid_log_dir(tmp_path):
+    return write_log(make_valid_log(), tmp_path / "log")
+
+
+@pytest.fixture
+def cli(capsys):
+    """Run the CLI in-process; returns (exit code, stdout, stderr)."""
+
+    def run(*args):
+        code = main([str(a) for a in args])
+        out = capsys.readouterr()
+        return code, out.out, out.err
+
+    return run

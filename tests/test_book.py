@@ -1,0 +1,152 @@
+"""The built book, opened in a real headless browser (Debian's Chromium via Selenium).
+
+For every page in the table of contents: the chapter's title is there, every image
+loaded, MathJax typeset the math (no raw ``$$`` left), and no cell shows a traceback or
+an error. ``make test`` builds the book first and sets INDOORLOC_REQUIRE_BOOK=1, so a
+missing build fails there instead of skipping.
+"""
+
+from __future__ import annotations
+
+import functools
+import http.server
+import os
+import re
+import shutil
+import tempfile
+import threading
+from pathlib import Path
+
+import pytest
+import yaml
+
+ROOT = Path(__file__).resolve().parents[1]
+HTML = ROOT / "_build" / "html"
+CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
+CHROMEDRIVER = shutil.which("chromedriver")
+
+pytestmark = pytest.mark.book
+
+
+def toc_files() -> list[str]:
+    toc = yaml.safe_load((ROOT / "book" / "_toc.yml").read_text())
+    files = [toc["root"]]
+    for part in toc.get("parts", []):
+        files += [c["file"] for c in part["chapters"]]
+    return files
+
+
+def source_title(file: str) -> str:
+    text = (ROOT / f"{file}.md").read_text()
+    return re.search(r"^# (.+)$", text, re.MULTILINE).group(1).strip()
+
+
+def _require(condition: bool, why: str) -> None:
+    if not condition:
+        if os.environ.get("INDOORLOC_REQUIRE_BOOK") == "1":
+            pytest.fail(why)
+        pytest.skip(why)
+
+
+@pytest.fixture(scope="module")
+def site():
+    _require((HTML / "index.html").exists(), "book not built (run `make book`)")
+    handler = functools.partial(http.server.SimpleHTTPRequestHandler, directory=str(HTML))
+
+    class Quiet(http.server.ThreadingHTTPServer):
+        def handle_error(self, request, client_address):  # browsers drop connections
+            pass
+
+    server = Quiet(("127.0.0.1", 0), handler)
+    handler.log_message = lambda *a, **k: None
+    thread = threading.Thread(target=server.serve_forever, daemon=True)
+    thread.start()
+    yield f"http://127.0.0.1:{server.server_address[1]}"
+    server.shutdown()
+    server.server_close()
+
+
+@pytest.fixture(scope="module")
+def browser():
+    _require(bool(CHROMIUM and CHROMEDRIVER), "chromium/chromedriver not installed")
+    from selenium import webdriver
+    from selenium.webdriver.chrome.service import Service
+
+    opts = webdriver.ChromeOptions()
+    opts.binary_location = CHROMIUM
+    profile = tempfile.mkdtemp(prefix="indoorloc-chromium-")
+    # The machine's network is closed: no background connections, no first-run fetches.
+    for flag in (
+        "--headless=new",
+        "--no-sandbox",
+        "--disable-gpu",
+        "--disable-quic",
+        "--no-first-run",
+        "--disable-background-networking",
+        "--disable-component-update",
+        "--disable-sync",
+        "--disable-dev-shm-usage",
+        f"--user-data-dir={profile}",
+    ):
+        opts.add_argument(flag)
+    driver = webdriver.Chrome(service=Service(CHROMEDRIVER), options=opts)
+    driver.set_page_load_timeout(60)
+    driver.set_script_timeout(60)
+    yield driver
+    driver.quit()
+    shutil.rmtree(profile, ignore_errors=True)
+
+
+WAIT_FOR_MATHJAX = """
+const done = arguments[arguments.length - 1];
+if (!window.MathJax || !MathJax.startup) { done("no-mathjax"); return; }
+MathJax.startup.promise.then(() => done("ok")).catch(e => done("error: " + e));
+"""
+
+IMAGES = """
+return Array.from(document.images)
+    .map(i => [i.getAttribute('src'), i.complete && i.naturalWidth > 0]);
+"""
+
+
+@pytest.mark.parametrize("file", toc_files())
+def test_page(site, browser, file):
+    browser.get(f"{site}/{file}.html")
+    math_nodes = browser.execute_script("return document.querySelectorAll('.math').length")
+    status = browser.execute_async_script(WAIT_FOR_MATHJAX)
+    if math_nodes:
+        assert status == "ok", f"MathJax did not load: {status}"
+        typeset = browser.execute_script("return document.querySelectorAll('mjx-container').length")
+        assert typeset >= math_nodes * 0.9, f"{typeset} of {math_nodes} math nodes typeset"
+    article = browser.execute_script(
+        "return (document.querySelector('article') || document.body).innerText"
+    )
+    assert "$$" not in article, "raw $$ left in the page"
+    assert "\\begin{" not in article, "raw LaTeX left in the page"
+    h1 = browser.execute_script(
+        "const h = document.querySelector('article h1'); return h ? h.innerText : ''"
+    )
+    assert source_title(file) in h1.replace("#", "").strip()
+    images = browser.execute_script(IMAGES)
+    broken = [src for src, ok in images if not ok]
+    assert not broken, f"images that did not load: {broken}"
+    figures = (ROOT / f"{file}.md").read_text().count("plt.show()")
+    assert len(images) >= figures, f"{figures} figures in the source, {len(images)} images shown"
+    outputs = browser.execute_script(
+        "return Array.from(document.querySelectorAll('.cell_output, .output'))"
+        ".map(e => e.innerText)"
+    )
+    for text in outputs:
+        assert "Traceback (most recent call last)" not in text
+        assert not re.search(r"^\w*(Error|Exception):", text, re.MULTILINE), text[:500]
+    errors = browser.execute_script(
+        "return document.querySelectorAll("
+        "'.output.traceback, .output.error, .output.stderr').length"
+    )
+    assert errors == 0, "a cell shows an error or stderr output"
+
+
+def test_every_chapter_is_in_the_toc():
+    listed = set(toc_files())
+    on_disk = {f"notebooks/{p.stem}" for p in (ROOT / "notebooks").glob("*.md")}
+    assert on_disk <= listed, f"chapters missing from book/_toc.yml: {sorted(on_disk - listed)}"
