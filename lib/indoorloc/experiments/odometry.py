@@ -118,3 +118,27 @@ def systematic_error_demo(
             "return_error_m": float(np.hypot(*(truth[-1, :2] - odom[-1, :2]))),
         }
     return out
+
+
+def odometry_drift_trial(
+    seed: int, distance_m: float = 20.0, step_m: float = 0.01, slip_std: float = 0.01
+) -> dict:
+    """One Monte Carlo trial of non-systematic odometry error.
+
+    A robot drives a straight line; each wheel's travel in every step is off by a random
+    fraction (``slip_std``, independent per wheel and step). Returns the end position
+    and heading error of odometry against the truth. Pure numpy, CPU-bound: also the
+    workload of the Monte Carlo benchmark.
+    """
+    rng = np.random.default_rng(seed)
+    n = int(distance_m / step_m)
+    base = PIONEER_3DX.wheelbase_m
+    du_l = step_m * (1.0 + slip_std * rng.standard_normal(n))
+    du_r = step_m * (1.0 + slip_std * rng.standard_normal(n))
+    dp, dth = wheel_travel_to_motion(du_l, du_r, base)
+    truth = integrate(dp, dth)[-1]
+    odom = np.array([distance_m, 0.0, 0.0])
+    return {
+        "position_error_m": float(np.hypot(*(truth[:2] - odom[:2]))),
+        "heading_error_rad": float(truth[2]),
+    }
