@@ -1,0 +1,58 @@
+"""Calibration of odometry and gyro (thesis Sec. 2.1.2.1, 4.2, 4.3).
+
+- :mod:`.umbmark`: Borenstein & Feng's UMBmark (wheel-diameter ratio E_d, wheelbase E_b);
+- :mod:`.epsilon`: the thesis's wheelbase factor epsilon (Eq. 8) from protractor turns;
+- :mod:`.gyro`: gyro bias at rest, Allan deviation, standing time, scale factor;
+- :mod:`.results`: the calibrated odometry and gyro the fusion methods use, and the
+  ``[calibration]`` table of a log's ``meta.toml``.
+"""
+
+from .epsilon import EpsilonEstimate, epsilon_least_squares, epsilon_trial_and_error
+from .gyro import (
+    AllanNoise,
+    BiasEstimate,
+    ScaleEstimate,
+    allan_deviation,
+    bias_from_stationary,
+    fit_allan_noise,
+    scale_from_turns,
+    stand_still_time,
+    stationary_mask,
+)
+from .results import Calibration, GyroCalibration, OdometryCalibration
+from .umbmark import (
+    UmbmarkResult,
+    centre_of_gravity,
+    corrected_params,
+    emax_syst,
+    predicted_return_errors,
+    square_return_error,
+    umbmark,
+    umbmark_exact,
+)
+
+__all__ = [
+    "AllanNoise",
+    "BiasEstimate",
+    "Calibration",
+    "EpsilonEstimate",
+    "GyroCalibration",
+    "OdometryCalibration",
+    "ScaleEstimate",
+    "UmbmarkResult",
+    "allan_deviation",
+    "bias_from_stationary",
+    "centre_of_gravity",
+    "corrected_params",
+    "emax_syst",
+    "epsilon_least_squares",
+    "epsilon_trial_and_error",
+    "fit_allan_noise",
+    "predicted_return_errors",
+    "scale_from_turns",
+    "square_return_error",
+    "stand_still_time",
+    "stationary_mask",
+    "umbmark",
+    "umbmark_exact",
+]
