@@ -1,0 +1,208 @@
+"""Chapter "A consistent filter, and the kidnapped robot": data and experiments.
+
+:func:`matched_log` draws a log from exactly the noise model :class:`~indoorloc.fusion.ekf.EKF`
+assumes (wheel travel noise per metre, gyro white noise and a constant bias, beacon
+noise growing with distance from the projector, range-bearing landmarks). On such data
+a correct filter must be *consistent*: its NEES averages the state dimension and stays
+inside the chi-square band (Bar-Shalom et al. 2001, Sec. 5.4). Options add what the
+real Northstar does (heading-sign flips past 1.5 m, thesis Sec. 4.7.2), spurious fixes,
+beacon outages and a kidnapping.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+import pandas as pd
+
+from ..fusion.ekf import EKFParams
+from ..logs import Log
+from ..robot import PIONEER_3DX
+
+__all__ = ["MatchedConfig", "matched_log"]
+
+
+@dataclass(frozen=True)
+class MatchedConfig:
+    """What :func:`matched_log` draws; every noise level comes from an :class:`EKFParams`."""
+
+    duration_s: float = 120.0
+    dt_s: float = 0.02
+    """Wheel and gyro period (50 Hz, the rate ARIA reports the P3-DX's encoders at)."""
+    beacon_period_s: float = 0.1
+    """Northstar's 10 Hz output."""
+    landmark_period_s: float = 0.0
+    """0: no landmark stream."""
+    speed_m_s: float = 0.2
+    stop_every_s: float = 0.0
+    """Stand still for ``stop_s`` after every ``stop_every_s`` of driving (0: never)."""
+    stop_s: float = 5.0
+    gyro_bias_rad_s: float = math.radians(0.3)
+    """The thesis's measured bias (Sec. 4.3)."""
+    beacon_mount: tuple[float, float, float] = (-0.1, 0.0, 0.0)
+    landmark_mount: tuple[float, float, float] = (0.15, 0.0, 0.0)
+    flip_prob: float = 0.0
+    """Chance a fix beyond ``flip_from_m`` reports its heading reflected (Sec. 4.7.2)."""
+    flip_from_m: float = 1.5
+    spurious_frac: float = 0.0
+    """Fraction of fixes replaced by a uniform draw over the floor."""
+    outage_s: tuple[float, float] | None = None
+    """No beacon fixes in this time window (a person under the projector)."""
+    kidnap_at_s: float | None = None
+    """Teleport the robot here (it is carried away: the encoders see nothing)."""
+    kidnap_to: tuple[float, float, float] = (2.5, 2.5, math.pi)
+    floor_min_m: tuple[float, float] = (-0.5, -0.5)
+    floor_max_m: tuple[float, float] = (3.5, 3.5)
+    write_variances: bool = False
+    """Write the fixes' var_x/var_y/var_theta columns (a sensor that reports its noise)."""
+
+
+def _landmarks() -> pd.DataFrame:
+    # Reflectors on the four walls of the thesis's 4 m x 4 m floor.
+    xy = [(-0.5, 0.5), (-0.5, 2.5), (3.5, 0.5), (3.5, 2.5), (0.5, -0.5), (2.5, 3.5)]
+    return pd.DataFrame(
+        {"landmark_id": range(len(xy)), "x": [p[0] for p in xy], "y": [p[1] for p in xy]}
+    )
+
+
+def matched_log(
+    rng: np.random.Generator,
+    config: MatchedConfig | None = None,
+    params: EKFParams | None = None,
+    start_pose=(0.0, 0.0, 0.0),
+) -> Log:
+    """A log drawn from the EKF's own process and measurement models.
+
+    The robot wanders inside the floor (heading-rate commands that turn it back from the
+    walls), with wheel speeds logged as ``v_left``/``v_right``. The true motion of each
+    period is the logged one perturbed by the EKF's process noise; the gyro sample at
+    the start of a period is the true rate plus bias plus white noise of the EKF's
+    variance; the first pose is drawn from the EKF's initial covariance.
+    """
+    c = config or MatchedConfig()
+    p = params or EKFParams()
+    robot = PIONEER_3DX
+    n = round(c.duration_s / c.dt_s)
+    dt = c.dt_s
+    t = np.arange(n + 1) * dt
+    # commands: speed with stops; yaw rate a smooth random walk steered away from walls
+    drive = np.ones(n)
+    if c.stop_every_s > 0:
+        cycle = c.stop_every_s + c.stop_s
+        drive = ((t[:-1] % cycle) < c.stop_every_s).astype(float)
+    pose = np.array(start_pose, dtype=float) + rng.normal(
+        0.0, [p.initial_xy_std_m, p.initial_xy_std_m, p.initial_theta_std_rad]
+    )
+    truth = np.empty((n + 1, 3))
+    truth[0] = pose
+    v_log = np.empty(n)
+    w_true = np.empty(n)
+    lo, hi = np.array(c.floor_min_m) + 0.6, np.array(c.floor_max_m) - 0.6
+    centre = 0.5 * (lo + hi)
+    w_cmd = 0.0
+    kidnap_k = None if c.kidnap_at_s is None else round(c.kidnap_at_s / dt)
+    for k in range(n):
+        x, y, th = truth[k]
+        w_cmd += rng.normal(0.0, 0.05)
+        w_cmd = float(np.clip(w_cmd, -0.6, 0.6))
+        if not (lo[0] < x < hi[0] and lo[1] < y < hi[1]):
+            to_c = math.atan2(centre[1] - y, centre[0] - x)
+            w_cmd = float(np.clip(2.0 * math.remainder(to_c - th, 2 * math.pi), -0.8, 0.8))
+        v = c.speed_m_s * drive[k]
+        # no turn in the first period after a stop: its gyro sample is read at standstill
+        w = w_cmd * drive[k] * (drive[k - 1] if k else 1.0)
+        v_log[k], w_true[k] = v, w
+        dP = v * dt
+        n_a = rng.normal(0.0, math.sqrt(p.travel_var_m2_per_m * abs(dP)))
+        n_l = rng.normal(0.0, math.sqrt(p.lateral_var_m2_per_m * abs(dP)))
+        dth = w * dt
+        m = th + 0.5 * dth
+        nx = x + (dP + n_a) * math.cos(m) - n_l * math.sin(m)
+        ny = y + (dP + n_a) * math.sin(m) + n_l * math.cos(m)
+        truth[k + 1] = nx, ny, math.remainder(th + dth, 2 * math.pi)
+        if kidnap_k is not None and k + 1 == kidnap_k:
+            truth[k + 1] = c.kidnap_to
+    # gyro sample at t_k covers (t_k, t_k+1]; the filter's heading error grows by q dt
+    moving = drive > 0
+    g_noise = rng.normal(0.0, math.sqrt(p.gyro_rate_var_rad2_s / dt), n)
+    still_noise = rng.normal(0.0, p.gyro_sample_std_rad_s, n)
+    gyro = w_true + c.gyro_bias_rad_s + np.where(moving, g_noise, still_noise)
+    # wheel speeds at t_k+1 describe (t_k, t_k+1]; they carry the logged (not true) motion
+    half = 0.5 * robot.wheelbase_m * w_true
+    wheels = pd.DataFrame({"t": t[1:], "v_left": v_log - half, "v_right": v_log + half})
+    streams = {
+        "wheels": wheels,
+        "gyro": pd.DataFrame({"t": t[:-1], "omega_z": gyro}),
+        "ground_truth": pd.DataFrame(
+            {"t": t, "x": truth[:, 0], "y": truth[:, 1], "theta": truth[:, 2]}
+        ),
+    }
+    if c.beacon_period_s > 0:
+        streams["beacon"] = _beacon(rng, c, p, t, truth)
+    if c.landmark_period_s > 0:
+        lms = _landmarks()
+        streams["landmarks"] = lms
+        streams["landmark_obs"] = _landmark_obs(rng, c, p, t, truth, lms)
+    meta = {
+        "robot": robot.to_dict(),
+        "sensors": {
+            "northstar": {
+                "mount": dict(zip(("x_m", "y_m", "theta_rad"), c.beacon_mount, strict=True))
+            },
+            "landmark_obs": {
+                "mount": dict(zip(("x_m", "y_m", "theta_rad"), c.landmark_mount, strict=True))
+            },
+        },
+        "source": {"name": "indoorloc matched_log (the EKF's own noise model)"},
+    }
+    return Log(meta, streams)
+
+
+def _sensor_poses(truth: np.ndarray, mount) -> np.ndarray:
+    mx, my, mt = mount
+    c, s = np.cos(truth[:, 2]), np.sin(truth[:, 2])
+    return np.column_stack(
+        [truth[:, 0] + c * mx - s * my, truth[:, 1] + s * mx + c * my, truth[:, 2] + mt]
+    )
+
+
+def _beacon(rng, c: MatchedConfig, p: EKFParams, t, truth) -> pd.DataFrame:
+    step = round(c.beacon_period_s / c.dt_s)
+    idx = np.arange(step, len(t), step)
+    if c.outage_s is not None:
+        idx = idx[(t[idx] < c.outage_s[0]) | (t[idx] > c.outage_s[1])]
+    s = _sensor_poses(truth[idx], c.beacon_mount)
+    std = np.array([p.beacon.std(x, y) for x, y in s[:, :2]])
+    z = s + rng.normal(size=s.shape) * std[:, [0, 0, 1]]
+    d = np.hypot(s[:, 0] - p.beacon.origin_xy_m[0], s[:, 1] - p.beacon.origin_xy_m[1])
+    flip = (d > c.flip_from_m) & (rng.random(len(idx)) < c.flip_prob)
+    z[flip, 2] = 2.0 * p.flip_axis_rad - z[flip, 2]
+    bad = rng.random(len(idx)) < c.spurious_frac
+    lo, hi = np.array(c.floor_min_m), np.array(c.floor_max_m)
+    z[bad, :2] = rng.uniform(lo, hi, (int(bad.sum()), 2))
+    z[bad, 2] = rng.uniform(-math.pi, math.pi, int(bad.sum()))
+    z[:, 2] = np.remainder(z[:, 2] + math.pi, 2 * math.pi) - math.pi
+    out = pd.DataFrame({"t": t[idx], "x": z[:, 0], "y": z[:, 1], "theta": z[:, 2]})
+    if c.write_variances:
+        out["var_x"] = out["var_y"] = std[:, 0] ** 2
+        out["var_theta"] = std[:, 1] ** 2
+    return out
+
+
+def _landmark_obs(rng, c: MatchedConfig, p: EKFParams, t, truth, lms) -> pd.DataFrame:
+    step = round(c.landmark_period_s / c.dt_s)
+    idx = np.arange(step, len(t), step)
+    s = _sensor_poses(truth[idx], c.landmark_mount)
+    rows = []
+    for k, (sx, sy, sth) in zip(idx, s, strict=True):
+        for lid, lx, ly in lms.itertuples(index=False):
+            r = math.hypot(lx - sx, ly - sy)
+            b = math.remainder(math.atan2(ly - sy, lx - sx) - sth, 2 * math.pi)
+            if r > 3.0 or abs(b) > math.radians(60):  # a forward-looking sensor
+                continue
+            sr = max(p.landmark_range_std_m, p.landmark_range_rel * r)
+            rb = math.remainder(b + rng.normal(0.0, p.landmark_bearing_std_rad), 2 * math.pi)
+            rows.append((t[k], lid, r + rng.normal(0.0, sr), rb))
+    return pd.DataFrame(rows, columns=["t", "landmark_id", "range", "bearing"])

@@ -1,0 +1,722 @@
+"""An extended Kalman filter that fuses wheels, gyro, beacon fixes and landmarks consistently.
+
+Beyond the thesis (Sec. 4.6-4.7): instead of switching between sensors by distance from
+home (methods 1 and 2), one filter weighs every sensor by a covariance that follows it.
+
+State ``[x_m, y_m, theta_rad, gyro_bias_rad_s]``:
+
+* **prediction** at every motion or gyro message, with the wheel travel held from the
+  last wheel/odometry message and the heading rate from the gyro minus the estimated
+  bias (the thesis's gyro error model, Eq. 9-11: a constant bias, here a slow random
+  walk). Without a recent gyro sample the wheels' own yaw rate (Eq. 7-8) is used.
+  Position follows the mid-point arc (Eq. 3-7, "midpoint" of
+  :mod:`indoorloc.estimators.odometry`);
+* **zero-rate update**: while the wheel encoders report no motion the robot cannot
+  turn, so each gyro sample measures the bias directly (the thesis subtracts a bias
+  measured at standstill, Sec. 4.3; here every stop refines it);
+* **beacon fix** (Northstar, thesis Sec. 2.1.2.2): the sensor's x, y, theta in the room
+  frame, through the sensor's mounting pose, with the log's ``var_*`` columns as R when
+  present, else :class:`BeaconNoise` (noise grows with distance from the projector,
+  Sec. 4.7). Northstar's heading-sign ambiguity (Sec. 4.7.2) is met by testing the
+  reading's reflections and keeping the one nearest the prediction, or dropping the
+  heading when two are equally plausible;
+* **landmark** range and bearing from the sensor's mounting pose.
+
+Every update is chi-square gated at the measurement's degrees of freedom, uses the
+Joseph form (filterpy's shape), keeps P symmetric, wraps angles in the state and in the
+innovation, and records its normalised innovation squared (NIS) in :attr:`EKF.nis_log`.
+
+The hot path (prediction, zero-rate update) is written in plain floats on the ten
+distinct entries of P: numpy's per-call overhead (~1 us) would cost more than the whole
+4x4 arithmetic. :class:`FilterpyEKF` runs the same equations through
+``filterpy.kalman.ExtendedKalmanFilter`` and can carry a gyro scale-factor state; the
+tests check that the two agree.
+"""
+
+from __future__ import annotations
+
+import math
+import warnings
+from dataclasses import dataclass, replace
+
+import numpy as np
+import pandas as pd
+from filterpy.kalman import ExtendedKalmanFilter
+from scipy.stats import chi2
+
+from ..geometry import angle_diff, wrap_angle
+from .base import Estimator, register_method
+
+__all__ = [
+    "EKF",
+    "BeaconNoise",
+    "EKFParams",
+    "FilterpyEKF",
+    "GyroScaleParams",
+    "calibrate_mount_yaw",
+    "nees",
+    "sensor_mount",
+]
+
+SENSOR_NAMES = {
+    "beacon": ("beacon", "northstar"),
+    "landmark_obs": ("landmark_obs", "landmarks", "camera", "landmark"),
+}
+"""Names under ``[sensors.<name>.mount]`` in meta.toml that a stream's sensor may carry."""
+
+TWO_PI = 2.0 * math.pi
+
+
+def _wrap(a: float) -> float:
+    # math on one float is ~20x cheaper than geometry.wrap_angle's numpy round trip
+    return (a + math.pi) % TWO_PI - math.pi
+
+
+def sensor_mount(meta: dict, stream: str) -> tuple[float, float, float]:
+    """Mounting pose (x_m, y_m, theta_rad) in the base frame of the sensor behind ``stream``."""
+    sensors = (meta or {}).get("sensors", {})
+    for name in SENSOR_NAMES.get(stream, (stream,)):
+        m = sensors.get(name, {}).get("mount")
+        if m:
+            return float(m["x_m"]), float(m["y_m"]), float(m["theta_rad"])
+    return 0.0, 0.0, 0.0
+
+
+@dataclass(frozen=True)
+class BeaconNoise:
+    """Standard deviation of a Northstar fix against distance from the projector origin.
+
+    Thesis Sec. 4.7: about 5-6 cm and 2-5 deg within ~2 m of the origin; up to 9 cm /
+    11 deg at 2 m and 40 cm / 22 deg at 2.5 m; errors start to grow past 1.8 m. A flat
+    floor plus a quadratic rise past the knee matches those points.
+    """
+
+    xy_std_m: float = 0.06
+    """Position std inside the optimum field (thesis: mean 6 cm within 2 m)."""
+    theta_std_rad: float = math.radians(4.0)
+    """Heading std inside the optimum field (thesis: mean 4 deg)."""
+    knee_m: float = 1.8
+    """Distance from the origin past which errors grow (thesis: 1.8 m)."""
+    xy_growth_m_per_m2: float = 0.7
+    """Quadratic growth: 0.06 + 0.7 * 0.7^2 = 0.40 m at 2.5 m (thesis: up to 40 cm)."""
+    theta_growth_rad_per_m2: float = math.radians(37.0)
+    """Quadratic growth: 4 + 37 * 0.49 = 22 deg at 2.5 m (thesis: up to 22 deg)."""
+    origin_xy_m: tuple[float, float] = (0.0, 0.0)
+    """Room point under the middle of the projector's two spots (the thesis's home)."""
+
+    def std(self, x_m: float, y_m: float) -> tuple[float, float]:
+        """(xy std m, theta std rad) for a detector at (x_m, y_m)."""
+        d = math.hypot(x_m - self.origin_xy_m[0], y_m - self.origin_xy_m[1])
+        e = max(0.0, d - self.knee_m) ** 2
+        return self.xy_std_m + self.xy_growth_m_per_m2 * e, (
+            self.theta_std_rad + self.theta_growth_rad_per_m2 * e
+        )
+
+
+@dataclass(frozen=True)
+class EKFParams:
+    """Every tunable of :class:`EKF`, with units and the reason for its default."""
+
+    travel_var_m2_per_m: float = 4e-4
+    """Along-track variance per metre travelled: 2 cm after 1 m (wheel size error, slip)."""
+    lateral_var_m2_per_m: float = 1e-4
+    """Cross-track variance per metre (1 cm after 1 m): keeps P well conditioned."""
+    gyro_rate_var_rad2_s: float = 1e-5
+    """Heading random walk from the gyro (rad^2/s); ADXRS150's 0.05 deg/s/sqrt(Hz) is
+    7.6e-7, the rest covers its unmodelled scale-factor error (Eq. 10)."""
+    wheel_heading_var_rad2_per_m: float = 1e-3
+    """Heading variance per metre when the wheels give the yaw (no gyro): 1.8 deg/m."""
+    wheel_heading_var_rad2_per_rad: float = 4e-3
+    """Heading variance per radian turned on the wheels (wheelbase error, Eq. 8)."""
+    bias_rw_var_rad2_s3: float = 1e-9
+    """Bias random walk (rad/s)^2 per s: Eq. 9 says constant; a little freedom for drift."""
+    gyro_sample_std_rad_s: float = 0.006
+    """Std of one gyro sample (0.05 deg/s/sqrt(Hz) at ~50 Hz bandwidth): the zero-rate
+    update's measurement noise."""
+    gyro_timeout_s: float = 0.5
+    """Use the wheels' yaw rate when the last gyro sample is older than this."""
+    stationary_speed_m_s: float = 1e-3
+    """Both wheels slower than this (or no tick) counts as standing still."""
+    initial_xy_std_m: float = 0.02
+    """Start pose is the surveyed home (thesis Sec. 4.9.3): 2 cm."""
+    initial_theta_std_rad: float = math.radians(1.0)
+    initial_bias_std_rad_s: float = math.radians(0.5)
+    """Prior on the bias: the thesis measured 0.3 deg/s (Sec. 4.3)."""
+    beacon: BeaconNoise = BeaconNoise()
+    landmark_range_std_m: float = 0.05
+    landmark_range_rel: float = 0.02
+    """Range std is max(landmark_range_std_m, landmark_range_rel * range)."""
+    landmark_bearing_std_rad: float = math.radians(2.0)
+    gate_prob: float = 0.999
+    """Chi-square gate: accept an innovation inside this quantile for its dof."""
+    flip_axis_rad: float = math.pi / 2
+    """Northstar's sign flip reflects the heading about the thesis's zero (+y, Sec. 4.7.2):
+    theta -> 2 * axis - theta."""
+    flip_half_turn: bool = True
+    """Also test theta + pi (a detector that swaps its two spots)."""
+    reacquire_after: int = 10
+    """After this many consecutive gated-out beacon fixes the filter is lost (kidnapped):
+    reset the pose to the next fix."""
+    use_beacon_heading: bool = True
+    """False: beacon fixes update position only (used to calibrate a mounting yaw)."""
+
+
+def _chi2_gates(prob: float) -> dict[int, float]:
+    return {k: float(chi2.ppf(prob, k)) for k in (1, 2, 3)}
+
+
+@register_method("ekf")
+class EKF(Estimator):
+    """Extended Kalman filter on (x, y, theta, gyro bias); see the module docstring.
+
+    Parameters
+    ----------
+    robot, meta
+        As for every :class:`~indoorloc.fusion.base.Estimator`; sensor mounts from meta.
+    params : EKFParams
+        Noise and gating settings.
+    landmarks : mapping id -> (x_m, y_m), or a DataFrame with landmark_id, x, y
+        The map for ``landmark_obs`` messages (``landmarks.csv``).
+    """
+
+    n_state = 4
+    stream_order = ("odometry", "wheels", "gyro", "beacon", "landmark_obs")
+    """At one instant: the wheels close their interval before the gyro sample opens the next."""
+
+    def __init__(self, robot=None, meta=None, params: EKFParams | None = None, landmarks=None):
+        super().__init__(robot, meta)
+        self.params = params or EKFParams()
+        self.landmarks = _landmark_map(landmarks)
+        self.beacon_mount = sensor_mount(self.meta, "beacon")
+        self.landmark_mount = sensor_mount(self.meta, "landmark_obs")
+        self._gates = _chi2_gates(self.params.gate_prob)
+        self.nis_log: list[tuple[float, str, float, int, bool]] = []
+        """(t_s, stream, NIS, dof, accepted) of every gated update."""
+        self.flips = 0
+        self.resets = 0
+
+    # --- lifecycle ---------------------------------------------------------------------
+    def start(self, t_s: float, pose0, cov0=None) -> None:
+        p = self.params
+        x, y, th = (float(v) for v in pose0)
+        self._x = [x, y, _wrap(th), 0.0]
+        P = np.diag(
+            [
+                p.initial_xy_std_m**2,
+                p.initial_xy_std_m**2,
+                p.initial_theta_std_rad**2,
+                p.initial_bias_std_rad_s**2,
+            ]
+        )
+        if cov0 is not None:
+            P[:3, :3] = np.asarray(cov0, dtype=float)
+        self._set_P(P)
+        self.t_s = float(t_s)
+        self._t_pred = float(t_s)
+        self._v = 0.0
+        self._w_wheels = 0.0
+        self._stationary = False
+        self._w_gyro: float | None = None
+        self._t_gyro = -math.inf
+        self._t_wheels: float | None = None
+        self._ticks: tuple[float, float] | None = None
+        self._rejects = 0
+        self.nis_log.clear()
+        self.flips = self.resets = 0
+
+    @property
+    def pose(self) -> np.ndarray:
+        return np.array(self._x[:3])
+
+    @property
+    def state(self) -> np.ndarray:
+        return np.array(self._x)
+
+    @property
+    def gyro_bias_rad_s(self) -> float:
+        return self._x[3]
+
+    @property
+    def P(self) -> np.ndarray:
+        """Full state covariance (4, 4)."""
+        p00, p01, p02, p03, p11, p12, p13, p22, p23, p33 = self._p
+        return np.array(
+            [
+                [p00, p01, p02, p03],
+                [p01, p11, p12, p13],
+                [p02, p12, p22, p23],
+                [p03, p13, p23, p33],
+            ]
+        )
+
+    @property
+    def cov(self) -> np.ndarray:
+        return self.P[:3, :3]
+
+    def _set_P(self, P: np.ndarray) -> None:
+        P = 0.5 * (P + P.T)
+        self._p = (
+            P[0, 0], P[0, 1], P[0, 2], P[0, 3], P[1, 1], P[1, 2], P[1, 3], P[2, 2], P[2, 3], P[3, 3]
+        )  # fmt: skip
+        self._p = tuple(float(v) for v in self._p)
+
+    # --- motion ------------------------------------------------------------------------
+    def on_odometry(self, t_s: float, d: dict):
+        # Like wheel speeds: the sample stands for the interval it ends.
+        self._v, self._w_wheels = float(d["v"]), float(d["omega"])
+        s = self.params.stationary_speed_m_s
+        self._stationary = abs(self._v) < s and abs(self._w_wheels * self.robot.wheelbase_m) < s
+        self._advance(t_s)
+
+    def on_wheels(self, t_s: float, d: dict):
+        r = self.robot
+        if "ticks_left" in d:
+            tl, tr = float(d["ticks_left"]), float(d["ticks_right"])
+            prev, t_prev = self._ticks, self._t_wheels
+            self._ticks, self._t_wheels = (tl, tr), t_s
+            if prev is None or t_s <= t_prev:
+                return False  # the first count is only a reference
+            dt = t_s - t_prev
+            vl = (tl - prev[0]) * r.metres_per_tick_left / dt
+            vr = (tr - prev[1]) * r.metres_per_tick_right / dt
+            still = tl == prev[0] and tr == prev[1]
+        else:
+            vl, vr = float(d["v_left"]), float(d["v_right"])
+            s = self.params.stationary_speed_m_s
+            still = abs(vl) < s and abs(vr) < s
+        # Counts are the travel of the interval just ended: apply them to it (Eq. 1-2).
+        self._v = 0.5 * (vl + vr)
+        self._w_wheels = (vr - vl) / r.wheelbase_m
+        self._stationary = still
+        self._advance(t_s)
+
+    def on_gyro(self, t_s: float, d: dict):
+        self._advance(t_s)
+        w = float(d["omega_z"])
+        self._w_gyro, self._t_gyro = w, t_s
+        if self._stationary:
+            self._zero_rate_update(t_s, w)
+
+    def _advance(self, t_s: float) -> None:
+        """Predict from the last prediction time to ``t_s`` with the held inputs."""
+        dt = t_s - self._t_pred
+        if dt <= 0.0:
+            return
+        self._t_pred = t_s
+        p = self.params
+        dP = self._v * dt
+        if self._stationary:  # no wheel motion: no turn (the zero-rate update's premise)
+            gyro, w, q_th = False, 0.0, 0.0
+        elif self._w_gyro is not None and t_s - self._t_gyro <= p.gyro_timeout_s:
+            gyro, w, q_th = True, self._w_gyro, p.gyro_rate_var_rad2_s * dt
+        else:
+            gyro, w = False, self._w_wheels
+            q_th = p.wheel_heading_var_rad2_per_m * abs(dP) + (
+                p.wheel_heading_var_rad2_per_rad * abs(w * dt)
+            )
+        self._predict(dt, dP, w, gyro, q_th)
+
+    def _predict(self, dt: float, dP: float, w: float, gyro: bool, q_th: float) -> None:
+        """P <- F P F^T + Q for the mid-point unicycle step, on P's ten distinct entries.
+
+        Heading increment ``(w - b) dt`` when ``gyro`` (``w`` the raw gyro rate), else
+        ``w dt`` (the wheels' yaw rate); ``q_th`` is its variance.
+        """
+        p = self.params
+        x, y, th, b = self._x
+        if gyro:
+            dth, f23 = (w - b) * dt, -dt  # f23 = d(dth)/d(bias)
+        else:
+            dth, f23 = w * dt, 0.0
+        m = th + 0.5 * dth
+        c, s = math.cos(m), math.sin(m)
+        dx, dy = dP * c, dP * s
+        self._x = [x + dx, y + dy, _wrap(th + dth), b]
+        # F = I + E; E[0,2] = -dy, E[1,2] = dx, E[0,3] = -dy/2 f23, E[1,3] = dx/2 f23, E[2,3] = f23
+        f02, f12 = -dy, dx
+        f03, f13 = 0.5 * f02 * f23, 0.5 * f12 * f23
+        p00, p01, p02, p03, p11, p12, p13, p22, p23, p33 = self._p
+        # A = F P (rows)
+        a00 = p00 + f02 * p02 + f03 * p03
+        a01 = p01 + f02 * p12 + f03 * p13
+        a02 = p02 + f02 * p22 + f03 * p23
+        a03 = p03 + f02 * p23 + f03 * p33
+        a11 = p11 + f12 * p12 + f13 * p13
+        a12 = p12 + f12 * p22 + f13 * p23
+        a13 = p13 + f12 * p23 + f13 * p33
+        a22 = p22 + f23 * p23
+        a23 = p23 + f23 * p33
+        # N = A F^T (upper triangle); row 3 of A is row 3 of P
+        n00 = a00 + f02 * a02 + f03 * a03
+        n01 = a01 + f12 * a02 + f13 * a03
+        n02 = a02 + f23 * a03
+        n11 = a11 + f12 * a12 + f13 * a13
+        n12 = a12 + f23 * a13
+        n22 = a22 + f23 * a23
+        n03, n13, n23 = a03, a13, a23
+        # Q: along/cross-track travel noise rotated to the room frame; heading noise enters
+        # x, y through the mid-point heading (dx/dth = -dy/2, dy/dth = dx/2).
+        qa = p.travel_var_m2_per_m * abs(dP)
+        ql = p.lateral_var_m2_per_m * abs(dP)
+        hx, hy = -0.5 * dy, 0.5 * dx
+        n00 += qa * c * c + ql * s * s + q_th * hx * hx
+        n01 += (qa - ql) * c * s + q_th * hx * hy
+        n11 += qa * s * s + ql * c * c + q_th * hy * hy
+        n02 += q_th * hx
+        n12 += q_th * hy
+        n22 += q_th
+        self._p = (n00, n01, n02, n03, n11, n12, n13, n22, n23, p33 + p.bias_rw_var_rad2_s3 * dt)
+
+    def _zero_rate_update(self, t_s: float, w_rad_s: float) -> None:
+        """At standstill the gyro reads its bias: z = w, h(x) = b, H = e_3 (scalar update).
+
+        For a scalar measurement with the optimal gain the Joseph form reduces exactly to
+        P - c c^T / S (c = P e_3); that form is symmetric by construction.
+        """
+        r = self.params.gyro_sample_std_rad_s**2
+        p00, p01, p02, p03, p11, p12, p13, p22, p23, p33 = self._p
+        S = p33 + r
+        y = w_rad_s - self._x[3]
+        nis = y * y / S
+        ok = nis <= self._gates[1]
+        self.nis_log.append((t_s, "gyro", nis, 1, ok))
+        if not ok:
+            return
+        g = y / S
+        x = self._x
+        self._x = [x[0] + p03 * g, x[1] + p13 * g, _wrap(x[2] + p23 * g), x[3] + p33 * g]
+        k = 1.0 / S
+        self._p = (
+            p00 - p03 * p03 * k, p01 - p03 * p13 * k, p02 - p03 * p23 * k, p03 - p03 * p33 * k,
+            p11 - p13 * p13 * k, p12 - p13 * p23 * k, p13 - p13 * p33 * k,
+            p22 - p23 * p23 * k, p23 - p23 * p33 * k, p33 - p33 * p33 * k,
+        )  # fmt: skip
+
+    # --- absolute updates ----------------------------------------------------------------
+    def on_beacon(self, t_s: float, d: dict):
+        self._advance(t_s)
+        p = self.params
+        x, y, th = self._x[:3]
+        mx, my, mt = self.beacon_mount
+        c, s = math.cos(th), math.sin(th)
+        px, py = x + c * mx - s * my, y + s * mx + c * my
+        if "var_x" in d:
+            R = np.diag([float(d["var_x"]), float(d["var_y"]), float(d["var_theta"])])
+        else:
+            sxy, sth = p.beacon.std(px, py)
+            R = np.diag([sxy * sxy, sxy * sxy, sth * sth])
+        H = np.array(
+            [[1.0, 0, -(s * mx + c * my), 0], [0, 1.0, c * mx - s * my, 0], [0, 0, 1.0, 0]]
+        )
+        zx, zy = float(d["x"]), float(d["y"])
+        r_th, ambiguous = self._heading_residual(float(d["theta"]), th + mt, R[2, 2])
+        if ambiguous or not p.use_beacon_heading:
+            ok = self._update(t_s, "beacon", np.array([zx - px, zy - py]), H[:2], R[:2, :2])
+        else:
+            ok = self._update(t_s, "beacon", np.array([zx - px, zy - py, r_th]), H, R)
+        if ok:
+            self._rejects = 0
+            return True
+        self._rejects += 1
+        if self._rejects >= p.reacquire_after:
+            self._reset_to_fix(zx, zy, float(d["theta"]), R)
+        return False
+
+    def _heading_residual(self, z_th: float, pred_th: float, r_th: float):
+        """Residual of the heading hypothesis nearest the prediction, and whether it is ambiguous.
+
+        Candidates: the reading, its reflection about :attr:`EKFParams.flip_axis_rad` and
+        (optionally) its half turn. Ambiguous when a second candidate, distinct from the
+        first by more than 3 sigma of the sensor, is also inside 3 sigma of the prediction.
+        """
+        p = self.params
+        cands = [z_th, 2.0 * p.flip_axis_rad - z_th]
+        if p.flip_half_turn:
+            cands.append(z_th + math.pi)
+        res = sorted((abs(_wrap(c - pred_th)), i, _wrap(c - pred_th)) for i, c in enumerate(cands))
+        s_th = math.sqrt(self.P[2, 2] + r_th)
+        best, second = res[0], res[1]
+        distinct = abs(_wrap(cands[best[1]] - cands[second[1]])) > 3.0 * math.sqrt(r_th)
+        ambiguous = distinct and second[0] < 3.0 * s_th
+        if best[1] != 0 and not ambiguous:
+            self.flips += 1
+        return best[2], ambiguous
+
+    def _reset_to_fix(self, zx: float, zy: float, z_th: float, R: np.ndarray) -> None:
+        """Lost (a run of gated-out fixes): restart the pose from the fix, keep the bias."""
+        mx, my, mt = self.beacon_mount
+        th = _wrap(z_th - mt)
+        c, s = math.cos(th), math.sin(th)
+        self._x = [zx - (c * mx - s * my), zy - (s * mx + c * my), th, self._x[3]]
+        P = self.P
+        P[:3, :] = 0.0
+        P[:, :3] = 0.0
+        P[:3, :3] = R + np.diag([0.0, 0.0, math.pi**2 / 3.0])  # heading sign not trusted
+        self._set_P(P)
+        self._rejects = 0
+        self.resets += 1
+
+    def on_landmark_obs(self, t_s: float, d: dict):
+        lm = self.landmarks.get(int(d["landmark_id"]))
+        if lm is None:
+            warnings.warn(
+                f"{self.name}: landmark {int(d['landmark_id'])} at t={t_s!r} is not in the map",
+                RuntimeWarning,
+                stacklevel=3,
+            )
+            return False
+        self._advance(t_s)
+        p = self.params
+        x, y, th = self._x[:3]
+        mx, my, mt = self.landmark_mount
+        c, s = math.cos(th), math.sin(th)
+        a, bb = -(s * mx + c * my), c * mx - s * my  # d(sensor x, y)/d(theta)
+        dx, dy = lm[0] - (x + c * mx - s * my), lm[1] - (y + s * mx + c * my)
+        q = dx * dx + dy * dy
+        r = math.sqrt(q)
+        H = np.array(
+            [
+                [-dx / r, -dy / r, -(dx * a + dy * bb) / r, 0.0],
+                [dy / q, -dx / q, (dy * a - dx * bb) / q - 1.0, 0.0],
+            ]
+        )
+        sr = max(p.landmark_range_std_m, p.landmark_range_rel * float(d["range"]))
+        R = np.diag([sr * sr, p.landmark_bearing_std_rad**2])
+        innov = np.array(
+            [float(d["range"]) - r, _wrap(float(d["bearing"]) - (math.atan2(dy, dx) - th - mt))]
+        )
+        return self._update(t_s, "landmark_obs", innov, H, R)
+
+    def _update(self, t_s: float, stream: str, innov, H, R) -> bool:
+        """Gated Joseph-form update with innovation ``innov`` (angles already wrapped)."""
+        P = self.P
+        PHt = P @ H.T
+        S = H @ PHt + R
+        Sinv = np.linalg.inv(S)
+        nis = float(innov @ Sinv @ innov)
+        dof = len(innov)
+        ok = nis <= self._gates[dof]
+        self.nis_log.append((t_s, stream, nis, dof, ok))
+        if not ok:
+            return False
+        K = PHt @ Sinv
+        dx = K @ innov
+        x = self._x
+        self._x = [x[0] + dx[0], x[1] + dx[1], _wrap(x[2] + dx[2]), x[3] + dx[3]]
+        IKH = np.eye(self.n_state) - K @ H
+        self._set_P(IKH @ P @ IKH.T + K @ R @ K.T)
+        return True
+
+    # --- diagnostics -------------------------------------------------------------------
+    def nis_frame(self) -> pd.DataFrame:
+        """The NIS of every gated update: t, stream, nis, dof, accepted."""
+        return pd.DataFrame(self.nis_log, columns=["t", "stream", "nis", "dof", "accepted"])
+
+
+def _landmark_map(landmarks) -> dict[int, tuple[float, float]]:
+    if landmarks is None:
+        return {}
+    if isinstance(landmarks, pd.DataFrame):
+        return {
+            int(i): (float(x), float(y))
+            for i, x, y in landmarks[["landmark_id", "x", "y"]].itertuples(index=False)
+        }
+    return {int(k): (float(v[0]), float(v[1])) for k, v in dict(landmarks).items()}
+
+
+class _StatePassingEKF(ExtendedKalmanFilter):
+    """filterpy's EKF with a non-linear mean: ``predict(u)`` sets x to ``u`` = f(x)."""
+
+    def predict_x(self, u=0):
+        self.x = u
+
+
+@dataclass(frozen=True)
+class GyroScaleParams:
+    """The gyro scale-factor error as a first-order Gauss-Markov state (thesis Eq. 10-11)."""
+
+    std: float = 0.02
+    """Stationary std of the scale error (2 %: a typical MEMS gyro's spec)."""
+    time_constant_s: float = 1000.0
+    """Correlation time T_s of Eq. 11: slow, a calibration error rather than noise."""
+
+
+@register_method("ekf_filterpy")
+class FilterpyEKF(EKF):
+    """:class:`EKF`'s equations through ``filterpy.kalman.ExtendedKalmanFilter``.
+
+    The reference the fast filter is tested against, the baseline of the speed benchmark,
+    and the place for an optional fifth state: the gyro scale-factor error ``s`` of
+    thesis Eq. 10, with ``omega = (omega_gyro - b) / (1 + s)``.
+    """
+
+    def __init__(
+        self,
+        robot=None,
+        meta=None,
+        params: EKFParams | None = None,
+        landmarks=None,
+        scale: GyroScaleParams | None = None,
+    ):
+        self.scale = scale
+        self.n_state = 5 if scale else 4
+        self.kf = _StatePassingEKF(self.n_state, 1)
+        self.kf.x = np.zeros(self.n_state)
+        super().__init__(robot, meta, params, landmarks)
+
+    def start(self, t_s: float, pose0, cov0=None) -> None:
+        super().start(t_s, pose0, cov0)
+        if self.scale:
+            P = np.zeros((5, 5))
+            P[:4, :4] = self.kf.P[:4, :4]
+            P[4, 4] = self.scale.std**2
+            self.kf.P = P
+
+    # state and covariance live in the filterpy object
+    @property
+    def _x(self):
+        return [float(v) for v in self.kf.x[:4]]
+
+    @_x.setter
+    def _x(self, value):
+        self.kf.x = np.concatenate([np.asarray(value, dtype=float), self.kf.x[4:]])
+
+    @property
+    def P(self) -> np.ndarray:
+        return self.kf.P.copy()
+
+    def _set_P(self, P: np.ndarray) -> None:
+        n = self.n_state
+        full = np.array(self.kf.P, dtype=float) if np.shape(self.kf.P) == (n, n) else np.eye(n)
+        full[: len(P), : len(P)] = P
+        self.kf.P = 0.5 * (full + full.T)
+
+    @property
+    def gyro_scale(self) -> float:
+        return float(self.kf.x[4]) if self.scale else 0.0
+
+    def _predict(self, dt: float, dP: float, w: float, gyro: bool, q_th: float) -> None:
+        n = self.n_state
+        x = self.kf.x
+        th, b = x[2], x[3]
+        s = x[4] if self.scale else 0.0
+        F = np.eye(n)
+        if gyro:
+            rate = (w - b) / (1.0 + s)
+            dth_db = -dt / (1.0 + s)
+            dth_ds = -rate * dt / (1.0 + s)
+        else:
+            rate, dth_db, dth_ds = w, 0.0, 0.0
+        dth = rate * dt
+        m = th + 0.5 * dth
+        c, sn = math.cos(m), math.sin(m)
+        dx, dy = dP * c, dP * sn
+        # d(x', y', th') / d(dth): the mid-point heading moves half as much
+        g_th = np.zeros(n)
+        g_th[:3] = (-0.5 * dy, 0.5 * dx, 1.0)
+        F[0, 2], F[1, 2] = -dy, dx
+        F[:, 3] += g_th * dth_db
+        x_new = x.copy()
+        x_new[:3] = (x[0] + dx, x[1] + dy, wrap_angle(th + dth))
+        G = np.zeros((n, 2))
+        G[:2, 0] = (c, sn)
+        G[:2, 1] = (-sn, c)
+        p = self.params
+        Q = G @ np.diag([p.travel_var_m2_per_m * abs(dP), p.lateral_var_m2_per_m * abs(dP)]) @ G.T
+        Q += q_th * np.outer(g_th, g_th)
+        Q[3, 3] += p.bias_rw_var_rad2_s3 * dt
+        if self.scale:
+            F[:, 4] += g_th * dth_ds
+            phi = math.exp(-dt / self.scale.time_constant_s)
+            F[4, 4] = phi
+            x_new[4] = phi * x[4]
+            Q[4, 4] += self.scale.std**2 * (1.0 - phi * phi)
+        self.kf.F, self.kf.Q = F, Q
+        self.kf.predict(u=x_new)
+
+    def _zero_rate_update(self, t_s: float, w_rad_s: float) -> None:
+        H = np.zeros((1, self.n_state))
+        H[0, 3] = 1.0
+        self._update(t_s, "gyro", np.array([w_rad_s - self.kf.x[3]]), H[:, :4], None)
+
+    def _update(self, t_s: float, stream: str, innov, H, R) -> bool:
+        if R is None:
+            R = np.array([[self.params.gyro_sample_std_rad_s**2]])
+        Hn = np.zeros((len(innov), self.n_state))
+        Hn[:, :4] = H
+        S = Hn @ self.kf.P @ Hn.T + R
+        nis = float(innov @ np.linalg.solve(S, innov))
+        dof = len(innov)
+        ok = nis <= self._gates[dof]
+        self.nis_log.append((t_s, stream, nis, dof, ok))
+        if not ok:
+            return False
+        # innov is z - h(x) already (angles wrapped): pass it as z against a zero h(x).
+        self.kf.update(innov, lambda _x: Hn, lambda _x: np.zeros(dof), R=R)
+        self.kf.x[2] = wrap_angle(self.kf.x[2])
+        self.kf.P = 0.5 * (self.kf.P + self.kf.P.T)
+        return True
+
+
+def nees(estimate: pd.DataFrame, ground_truth: pd.DataFrame) -> np.ndarray:
+    """Normalised estimation error squared e^T P^-1 e of each estimate row (3 dof).
+
+    ``estimate`` is :func:`~indoorloc.fusion.base.localize`'s frame; the truth is
+    interpolated to its times (heading unwrapped first). For a consistent filter NEES
+    averages 3 (Bar-Shalom et al. 2001, Sec. 5.4).
+    """
+    t = ground_truth["t"].to_numpy(dtype=float)
+    tq = estimate["t"].to_numpy(dtype=float)
+    gx = np.interp(tq, t, ground_truth["x"].to_numpy(dtype=float))
+    gy = np.interp(tq, t, ground_truth["y"].to_numpy(dtype=float))
+    gth = np.interp(tq, t, np.unwrap(ground_truth["theta"].to_numpy(dtype=float)))
+    e = np.column_stack(
+        [
+            estimate["x"].to_numpy() - gx,
+            estimate["y"].to_numpy() - gy,
+            angle_diff(estimate["theta"].to_numpy(), gth),
+        ]
+    )
+    c = estimate
+    P = np.empty((len(c), 3, 3))
+    P[:, 0, 0], P[:, 0, 1], P[:, 0, 2] = c["cov_xx"], c["cov_xy"], c["cov_xt"]
+    P[:, 1, 1], P[:, 1, 2], P[:, 2, 2] = c["cov_yy"], c["cov_yt"], c["cov_tt"]
+    P[:, 1, 0], P[:, 2, 0], P[:, 2, 1] = P[:, 0, 1], P[:, 0, 2], P[:, 1, 2]
+    return np.einsum("ni,ni->n", e, np.linalg.solve(P, e[:, :, None])[:, :, 0])
+
+
+def calibrate_mount_yaw(log, max_range_m: float | None = None, params: EKFParams | None = None):
+    """Estimate the beacon's mounting yaw from a log (a calibration step, not a filter state).
+
+    Runs :class:`EKF` with the beacon's position only (its heading ignored) and with a
+    zero mounting yaw, so that the robot's heading comes from wheels, gyro and the track
+    of fixes; the mounting yaw is then the circular mean of (beacon heading - filter
+    heading) over fixes within ``max_range_m`` of the projector (default: the knee of
+    :class:`BeaconNoise`, where Northstar's heading is reliable and unflipped).
+
+    Returns
+    -------
+    float
+        Mounting yaw in radians, to write to ``[sensors.northstar.mount] theta_rad``.
+    """
+    from .base import localize
+
+    params = params or EKFParams()
+    meta = dict(log.meta)
+    sensors = {k: dict(v) for k, v in meta.get("sensors", {}).items()}
+    for name in SENSOR_NAMES["beacon"]:
+        if "mount" in sensors.get(name, {}):
+            sensors[name]["mount"] = {**sensors[name]["mount"], "theta_rad": 0.0}
+    meta["sensors"] = sensors
+    est = EKF(log.robot, meta, replace(params, use_beacon_heading=False))
+    track = localize(log, est)
+    fixes = log.beacon
+    reach = params.beacon.knee_m if max_range_m is None else max_range_m
+    o = params.beacon.origin_xy_m
+    near = np.hypot(fixes["x"] - o[0], fixes["y"] - o[1]).to_numpy() <= reach
+    t = fixes["t"].to_numpy()[near]
+    th = np.interp(t, track["t"], np.unwrap(track["theta"]))
+    d = angle_diff(fixes["theta"].to_numpy()[near], th)
+    if len(d) == 0:
+        raise ValueError(f"no beacon fix within {reach} m of the projector to calibrate from")
+    return float(np.angle(np.mean(np.exp(1j * d))))
