@@ -8,7 +8,8 @@ left, theta anticlockwise).
 What the importer makes of it:
 
 ``odometry.csv``
-    body speed and yaw rate from successive on-board odometry poses (a measurement,
+    body speed and yaw rate from successive on-board odometry poses (the arc through
+    each pair, so that "exact" integration rebuilds the path; a measurement,
     unlike the commands, which run about 0.3 s ahead and overstate omega by about 28 %;
     they are kept as the extra columns ``v_command`` and ``omega_command``). The motion
     over ``[t_k, t_k+1]`` is stamped ``t_k``: a velocity holds until the next message.
@@ -59,6 +60,13 @@ def _read(path: Path, columns) -> pd.DataFrame:
     missing = [c for c in columns if c not in frame.columns]
     if missing:
         raise ValueError(f"{path}:1: missing column(s) {', '.join(missing)}")
+    for col in columns:
+        values = pd.to_numeric(frame[col], errors="coerce")
+        bad = values.isna() & frame[col].notna()
+        if bad.any():
+            i = int(np.flatnonzero(bad)[0])
+            raise ValueError(f"{path}:{i + 2}: {col}: not a number: {frame[col].iloc[i]!r}")
+        frame[col] = values
     return frame
 
 
@@ -92,10 +100,15 @@ def import_enmt482(src: Path) -> Log:
     odom = rows[["odom_x", "odom_y", "odom_theta"]].to_numpy()
     step = relative(odom[:-1], odom[1:])
     dt = np.diff(t)
+    # The on-board steps are not all along the body's x axis (90th percentile: 11 deg off):
+    # the chord is taken whole and turned into the arc that "exact" integration expects.
+    arc_m = (
+        np.sign(step[:, 0]) * np.hypot(step[:, 0], step[:, 1]) / np.sinc(step[:, 2] / (2 * np.pi))
+    )
     odometry = pd.DataFrame(
         {
             "t": t[:-1],
-            "v": step[:, 0] / dt,
+            "v": arc_m / dt,
             "omega": step[:, 2] / dt,
             "v_command": rows["velocity_command"].to_numpy()[:-1],
             "omega_command": rows["rotation_command"].to_numpy()[:-1],
