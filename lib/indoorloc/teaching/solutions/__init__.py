@@ -1,0 +1,1 @@
+"""Reference solutions of the implementation exercises (kept apart from the stubs)."""
