@@ -20,6 +20,21 @@ parse:
 bibtex_bibfiles:
   - book/references.bib
 
+# Launch buttons (Binder, Colab, JupyterHub) need the public repository's address:
+# set repository.url to where this book is published (a fork works too). Binder builds
+# from .binder/ (the pinned environment.txt); Colab opens the .ipynb copies that
+# `make notebooks` writes, so publish those on the branch Colab reads.
+repository:
+  url: https://github.com/indoorloc/indoorloc
+  path_to_book: ""
+  branch: main
+
+launch_buttons:
+  notebook_interface: jupyterlab
+  binderhub_url: https://mybinder.org
+  colab_url: https://colab.research.google.com
+  thebe: false
+
 html:
   use_issues_button: false
   use_repository_button: false
