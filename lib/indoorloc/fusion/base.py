@@ -6,9 +6,16 @@ time, in time order. :func:`localize` replays a log through that same method, so
 run and a live run give identical results by construction.
 
 Late messages (time stamp before the last one processed, beyond
-:data:`LATE_TOLERANCE_S`) are not applied: they are counted in ``Estimator.late`` and
-skipped. Non-finite measurements are rejected with a :class:`RuntimeWarning` and never
-reach the state (``Estimator.rejected``).
+:data:`LATE_TOLERANCE_S`) are not applied: they are kept in ``Estimator.late`` and
+skipped, because every method here integrates forward in time and re-running it from a
+stored past state would make a live run depend on how late a message came. A message
+before the start time counts as late too. Non-finite measurements are rejected with a
+:class:`RuntimeWarning` and never reach the state (``Estimator.rejected``).
+
+Messages that share a time stamp are applied in the order the log lists its streams,
+unless the method asks otherwise with :attr:`Estimator.stream_order` (a method that
+reads the gyro between wheel samples wants the gyro sample of an instant before the
+wheel sample of the same instant).
 """
 
 from __future__ import annotations
@@ -22,17 +29,21 @@ from typing import ClassVar
 import numpy as np
 import pandas as pd
 
-from ..logs import Log, Message
+from ..logs import STREAMS, Log, Message
 from ..robot import PIONEER_3DX, DiffDriveParams
 
 __all__ = [
+    "COV_COLUMNS",
     "LATE_TOLERANCE_S",
     "Estimator",
     "estimate_frame",
     "localize",
     "make",
     "method_names",
+    "method_summary",
     "register_method",
+    "replay_order",
+    "sensor_mount",
     "start_pose",
 ]
 
@@ -51,6 +62,8 @@ class Estimator(ABC):
     """
 
     name: ClassVar[str] = "estimator"
+    stream_order: ClassVar[tuple[str, ...] | None] = None
+    """Order of streams for messages with equal time stamps (None: the log's order)."""
 
     def __init__(self, robot: DiffDriveParams | None = None, meta: dict | None = None):
         self.robot = robot or PIONEER_3DX
@@ -58,6 +71,8 @@ class Estimator(ABC):
         self.t_s: float | None = None
         self.late: list[Message] = []
         self.rejected: list[Message] = []
+        self.streams_available: frozenset[str] | None = None
+        """Streams the log holds, when built from one by :func:`make` (None when live)."""
 
     # --- lifecycle -------------------------------------------------------------------
     @abstractmethod
@@ -117,6 +132,12 @@ def method_names() -> list[str]:
     return sorted(_METHODS)
 
 
+def method_summary(name: str) -> str:
+    """First line of a registered method's docstring (for ``indoorloc localize --list``)."""
+    lines = (_METHODS[name].__doc__ or "").strip().splitlines()
+    return lines[0] if lines else ""
+
+
 def make(name: str, log: Log | None = None, **kwargs) -> Estimator:
     """Build method ``name`` for ``log`` (robot parameters and mounts from its meta)."""
     try:
@@ -124,7 +145,23 @@ def make(name: str, log: Log | None = None, **kwargs) -> Estimator:
     except KeyError:
         raise KeyError(f"no method {name!r}; known: {', '.join(method_names())}") from None
     robot = (log.robot if log is not None else None) or PIONEER_3DX
-    return cls(robot=robot, meta=(log.meta if log is not None else None), **kwargs)
+    est = cls(robot=robot, meta=(log.meta if log is not None else None), **kwargs)
+    if log is not None:
+        est.streams_available = frozenset(log.streams)
+    return est
+
+
+def sensor_mount(meta: dict, *names: str) -> np.ndarray:
+    """Mounting pose (x_m, y_m, theta_rad) of the first sensor of ``names`` in ``meta``.
+
+    The identity when none is given: a sensor without a mount sits on the base frame.
+    """
+    sensors = meta.get("sensors", {}) if meta else {}
+    for name in names:
+        m = sensors.get(name, {}).get("mount") if isinstance(sensors.get(name), dict) else None
+        if m:
+            return np.array([m["x_m"], m["y_m"], m["theta_rad"]], dtype=float)
+    return np.zeros(3)
 
 
 def start_pose(log: Log) -> tuple[float, np.ndarray]:
@@ -150,21 +187,33 @@ def localize(
 ) -> pd.DataFrame:
     """Replay ``log`` through an estimator, one message at a time.
 
-    Returns one row per used message: t, x, y, theta and the six distinct entries of
-    the pose covariance (:data:`COV_COLUMNS`).
+    Returns one row per instant at which a message was used (the estimate after all
+    messages of that instant): t, x, y, theta and the six distinct entries of the pose
+    covariance (:data:`COV_COLUMNS`).
     """
     est = make(method, log, **kwargs) if isinstance(method, str) else method
     t0, p0 = start_pose(log)
     est.start(t0, p0 if pose0 is None else np.asarray(pose0, dtype=float), cov0)
     rows = []
-    for msg in log.messages(streams):
+    for msg in log.messages(streams or replay_order(est)):
         if est.process(msg):
             p, c = est.pose, est.cov
-            rows.append(
-                (msg.t_s, p[0], p[1], p[2], c[0, 0], c[0, 1], c[0, 2], c[1, 1], c[1, 2], c[2, 2])
-            )
+            row = (msg.t_s, p[0], p[1], p[2], c[0, 0], c[0, 1], c[0, 2], c[1, 1], c[1, 2], c[2, 2])
+            # one row per instant: the estimate once every message of that instant is in
+            if rows and rows[-1][0] == msg.t_s:
+                rows[-1] = row
+            else:
+                rows.append(row)
     return estimate_frame(rows)
 
 
+def replay_order(est: Estimator) -> tuple[str, ...] | None:
+    """Stream order for replaying a log through ``est`` (its preference first)."""
+    if est.stream_order is None:
+        return None
+    return (*est.stream_order, *(s for s in STREAMS if s not in est.stream_order))
+
+
 def estimate_frame(rows) -> pd.DataFrame:
+    """An estimate table: t, x, y, theta and the covariance entries :data:`COV_COLUMNS`."""
     return pd.DataFrame(rows, columns=["t", "x", "y", "theta", *COV_COLUMNS])

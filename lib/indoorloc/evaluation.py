@@ -1,0 +1,230 @@
+"""How good is an estimate: errors against a log's ground truth.
+
+Time association: the ground truth is the dense reference (the simulator writes it at
+50 Hz), so it is interpolated at every time of the estimate (positions linearly, the
+heading on its unwrapped curve); estimate rows outside the ground truth's time span are
+dropped. The estimate is taken as it was at its own time stamps: an online estimate is
+what the robot believed then, and nothing is interpolated between its rows.
+
+Metrics
+-------
+ATE
+    Root mean square of the position error over all associated rows (absolute
+    trajectory error; no alignment, since every method starts from the surveyed home
+    pose, as in the thesis).
+RPE
+    Error of the relative motion over a fixed time lag :func:`rpe`.
+Error % of distance (thesis Eq. 27)
+    ``100 |actual - estimated| / distance travelled``, the distance being the length of
+    the true path since the first associated time. ``final`` uses the last row;
+    ``mean`` averages the ratio over rows after at least ``min_distance_m`` of travel
+    (below that the ratio divides by almost nothing). :func:`error_pct_at_stops` gives
+    the thesis's own sampling: the ratio at the end of each stop.
+NEES
+    ``e^T P^-1 e`` with the pose error ``e`` (heading wrapped) and the estimate's pose
+    covariance, averaged over rows that have one; a consistent filter averages 3.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+import pandas as pd
+
+from .fusion.base import COV_COLUMNS
+from .geometry import relative, wrap_angle
+
+__all__ = [
+    "MIN_DISTANCE_M",
+    "Association",
+    "associate",
+    "error_pct_at_stops",
+    "evaluate",
+    "json_safe",
+    "nees",
+    "rpe",
+]
+
+MIN_DISTANCE_M = 0.25
+"""Travel before the mean error % counts a row: the thesis's 25 cm step (Sec. 4.9.2)."""
+
+POSE_COLUMNS = ("t", "x", "y", "theta")
+
+
+@dataclass(frozen=True)
+class Association:
+    """An estimate and the ground truth at the same times."""
+
+    t_s: np.ndarray
+    estimate: np.ndarray
+    """(N, 3) estimated poses."""
+    truth: np.ndarray
+    """(N, 3) true poses interpolated at ``t_s``."""
+    cov: np.ndarray
+    """(N, 3, 3) estimated pose covariance (NaN where the estimate keeps none)."""
+    distance_m: np.ndarray
+    """(N,) length of the true path from ``t_s[0]`` to each time."""
+
+    @property
+    def position_error_m(self) -> np.ndarray:
+        return np.hypot(*(self.estimate[:, :2] - self.truth[:, :2]).T)
+
+    @property
+    def heading_error_rad(self) -> np.ndarray:
+        return wrap_angle(self.estimate[:, 2] - self.truth[:, 2])
+
+
+def _check_frame(frame: pd.DataFrame, what: str, columns=POSE_COLUMNS) -> None:
+    missing = [c for c in columns if c not in frame.columns]
+    if missing:
+        raise ValueError(f"{what}: missing column(s) {', '.join(missing)}")
+    if not len(frame):
+        raise ValueError(f"{what}: no rows")
+    t = frame["t"].to_numpy(dtype=float)
+    bad = np.flatnonzero(~np.isfinite(frame[list(POSE_COLUMNS)].to_numpy(dtype=float)).all(1))
+    if bad.size:
+        raise ValueError(f"{what}: line {bad[0] + 2}: non-finite t, x, y or theta")
+    back = np.flatnonzero(np.diff(t) < 0)
+    if back.size:
+        raise ValueError(f"{what}: line {back[0] + 3}: t goes backwards")
+
+
+def associate(ground_truth: pd.DataFrame, estimate: pd.DataFrame) -> Association:
+    """Interpolate ``ground_truth`` at the times of ``estimate`` (module docstring)."""
+    _check_frame(ground_truth, "ground truth")
+    _check_frame(estimate, "estimate")
+    tg = ground_truth["t"].to_numpy(dtype=float)
+    te = estimate["t"].to_numpy(dtype=float)
+    keep = (te >= tg[0]) & (te <= tg[-1])
+    if not keep.any():
+        raise ValueError(
+            f"estimate ({te[0]:.3f}..{te[-1]:.3f} s) and ground truth "
+            f"({tg[0]:.3f}..{tg[-1]:.3f} s) do not overlap in time"
+        )
+    te = te[keep]
+    g = ground_truth[["x", "y", "theta"]].to_numpy(dtype=float)
+    truth = np.column_stack(
+        [
+            np.interp(te, tg, g[:, 0]),
+            np.interp(te, tg, g[:, 1]),
+            wrap_angle(np.interp(te, tg, np.unwrap(g[:, 2]))),
+        ]
+    )
+    path = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(g[:, :2], axis=0).T))])
+    along = np.interp(te, tg, path)
+    est = estimate.loc[keep]
+    if all(c in est.columns for c in COV_COLUMNS):
+        xx, xy, xt, yy, yt, tt = (est[c].to_numpy(dtype=float) for c in COV_COLUMNS)
+        cov = np.stack(
+            [np.stack([xx, xy, xt], -1), np.stack([xy, yy, yt], -1), np.stack([xt, yt, tt], -1)],
+            axis=1,
+        )
+    else:
+        cov = np.full((len(te), 3, 3), np.nan)
+    return Association(
+        t_s=te,
+        estimate=est[["x", "y", "theta"]].to_numpy(dtype=float),
+        truth=truth,
+        cov=cov,
+        distance_m=along - along[0],
+    )
+
+
+def nees(assoc: Association) -> np.ndarray:
+    """Normalised estimation error squared of every row with a usable covariance."""
+    ok = np.isfinite(assoc.cov).all(axis=(1, 2))
+    e = np.column_stack(
+        [assoc.estimate[:, :2] - assoc.truth[:, :2], assoc.heading_error_rad[:, None]]
+    )[ok]
+    if not ok.any():
+        return np.empty(0)
+    return np.einsum("ni,ni->n", e, np.linalg.solve(assoc.cov[ok], e[..., None])[..., 0])
+
+
+def rpe(assoc: Association, delta_s: float = 1.0) -> dict:
+    """Relative pose error over a lag of ``delta_s``: RMS translation (m) and rotation (rad).
+
+    Pairs each row with the first row at least ``delta_s`` later; the error is the
+    true relative motion compared with the estimated one, in the first pose's frame.
+    """
+    if not delta_s > 0:
+        raise ValueError(f"delta_s must be positive, found {delta_s!r}")
+    j = np.searchsorted(assoc.t_s, assoc.t_s + delta_s - 1e-9)
+    i = np.flatnonzero(j < len(assoc.t_s))
+    if not i.size:
+        return {"trans_rmse_m": math.nan, "rot_rmse_rad": math.nan, "pairs": 0}
+    j = j[i]
+    d = relative(
+        relative(assoc.truth[i], assoc.truth[j]), relative(assoc.estimate[i], assoc.estimate[j])
+    )
+    return {
+        "trans_rmse_m": float(np.sqrt(np.mean(d[:, 0] ** 2 + d[:, 1] ** 2))),
+        "rot_rmse_rad": float(np.sqrt(np.mean(d[:, 2] ** 2))),
+        "pairs": int(i.size),
+    }
+
+
+def evaluate(
+    ground_truth: pd.DataFrame, estimate: pd.DataFrame, min_distance_m: float = MIN_DISTANCE_M
+) -> dict:
+    """The numbers of ``indoorloc evaluate --json`` (keys as in the module docstring)."""
+    a = associate(ground_truth, estimate)
+    err = a.position_error_m
+    dist = float(a.distance_m[-1])
+    far = a.distance_m >= min_distance_m
+    pct_final = 100.0 * err[-1] / dist if dist > 0 else math.nan
+    pct_mean = float(np.mean(100.0 * err[far] / a.distance_m[far])) if far.any() else math.nan
+    n = nees(a)
+    return {
+        "ate_rmse_m": float(np.sqrt(np.mean(err**2))),
+        "final_error_m": float(err[-1]),
+        "max_error_m": float(err.max()),
+        "distance_m": dist,
+        "error_pct_of_distance": {"final": float(pct_final), "mean": pct_mean},
+        "heading_rmse_deg": float(np.degrees(np.sqrt(np.mean(a.heading_error_rad**2)))),
+        "nees_mean": float(n.mean()) if n.size else math.nan,
+    }
+
+
+def error_pct_at_stops(
+    ground_truth: pd.DataFrame,
+    estimate: pd.DataFrame,
+    min_stop_s: float = 5.0,
+    max_speed_m_s: float = 0.005,
+) -> pd.DataFrame:
+    """Eq. 27 where the thesis measured it: at the end of every stop of the robot.
+
+    A stop is a stretch of ground truth slower than ``max_speed_m_s`` lasting at least
+    ``min_stop_s`` after some travel. Returns one row per stop: time, distance
+    travelled, position error and error % of distance.
+    """
+    a = associate(ground_truth, estimate)
+    tg = ground_truth["t"].to_numpy(dtype=float)
+    g = ground_truth[["x", "y"]].to_numpy(dtype=float)
+    speed = np.hypot(*np.diff(g, axis=0).T) / np.diff(tg)
+    still = np.concatenate([speed < max_speed_m_s, [False]])
+    edges = np.flatnonzero(np.diff(np.concatenate([[0], still.astype(int), [0]])))
+    rows = []
+    err = a.position_error_m
+    for start, end in zip(edges[::2], edges[1::2], strict=True):
+        t0, t1 = tg[start], tg[end - 1]
+        if t1 - t0 < min_stop_s:
+            continue
+        k = np.searchsorted(a.t_s, t1, side="right") - 1
+        if k < 0 or a.t_s[k] < t0 or a.distance_m[k] < MIN_DISTANCE_M / 2:
+            continue
+        rows.append((a.t_s[k], a.distance_m[k], err[k], 100.0 * err[k] / a.distance_m[k]))
+    return pd.DataFrame(rows, columns=["t", "distance_m", "error_m", "error_pct"])
+
+
+def json_safe(obj):
+    """Replace NaN and infinities by None, recursively (JSON has no NaN)."""
+    if isinstance(obj, dict):
+        return {k: json_safe(v) for k, v in obj.items()}
+    if isinstance(obj, list | tuple):
+        return [json_safe(v) for v in obj]
+    if isinstance(obj, float) and not math.isfinite(obj):
+        return None
+    return obj

@@ -1,0 +1,241 @@
+"""Dead reckoning as online estimators: ``odometry`` and ``calibrated_odometry``.
+
+Thesis Sec. 2.1.2.1 (Eq. 1-8) and Sec. 4.2-4.3. Both methods read the wheels
+(``wheels.csv``: cumulative ticks or wheel rim speeds) or, when a log has no wheel
+stream, the robot's own body velocity (``odometry.csv``: v, omega). ``odometry`` uses
+the nominal robot of ``meta.toml [robot]``; ``calibrated_odometry`` also applies the
+corrections of ``meta.toml [calibration]`` (:class:`Calibration`).
+
+Sampling convention: a wheel-speed or body-velocity sample at ``t_k`` is the mean over
+the interval ``(t_{k-1}, t_k]`` that ends at it (what a speed from encoder counts is);
+the first interval starts at the start time. Cumulative ticks need a previous count, so
+the first ticks sample only sets the reference. Each interval is integrated as the
+circular arc of constant travel and turn (``"exact"`` in
+:mod:`indoorloc.estimators.odometry`), so dead reckoning on noiseless data that holds
+its speeds over each interval is exact.
+"""
+
+from __future__ import annotations
+
+import difflib
+import math
+from dataclasses import asdict, dataclass, fields
+from typing import ClassVar
+
+import numpy as np
+
+from ..geometry import wrap_angle
+from ..robot import DiffDriveParams
+from .base import Estimator, register_method
+
+__all__ = ["CalibratedOdometry", "Calibration", "MotionSource", "Odometry", "arc_step"]
+
+
+@dataclass(frozen=True)
+class Calibration:
+    """Systematic corrections for the wheels and the gyro: the ``[calibration]`` table.
+
+    A log's ``meta.toml`` may carry them (the calibration chapter writes them)::
+
+        [calibration]
+        epsilon = 1.03          # Eq. 8: effective wheelbase = epsilon * wheelbase_m
+        c_left = 0.9975         # UMBmark c_L: true left travel = c_left * nominal
+        c_right = 1.0025        # UMBmark c_R
+        gyro_bias_rad_s = 0.0052  # gyro output at rest, subtracted (Sec. 4.3)
+        gyro_scale = 1.0        # gyro output = gyro_scale * true rate + bias (Eq. 10)
+
+    Every field is optional; a missing one keeps its identity value.
+    """
+
+    epsilon: float = 1.0
+    """Wheelbase factor of Eq. 8 (UMBmark's E_b): the yaw rate is (V_R - V_L) / (D epsilon)."""
+    c_left: float = 1.0
+    """Left wheel travel correction (UMBmark's c_L, unequal wheel diameters)."""
+    c_right: float = 1.0
+    """Right wheel travel correction (UMBmark's c_R)."""
+    gyro_bias_rad_s: float = 0.0
+    """Gyro bias, rad/s: the stationary mean the thesis subtracts (about 0.3 deg/s)."""
+    gyro_scale: float = 1.0
+    """Gyro scale factor S + B_s of Eq. 10 (1 = ideal): reading = scale * rate + bias."""
+
+    @classmethod
+    def from_meta(cls, meta: dict | None) -> Calibration:
+        """Read ``meta["calibration"]``; a ValueError names any bad field."""
+        table = (meta or {}).get("calibration", {})
+        if not isinstance(table, dict):
+            raise ValueError("meta.toml: calibration: must be a table")
+        known = [f.name for f in fields(cls)]
+        values = {}
+        for key, value in table.items():
+            where = f"meta.toml: calibration.{key}"
+            if key not in known:
+                close = difflib.get_close_matches(key, known, n=1, cutoff=0.5)
+                hint = f" (did you mean {close[0]!r}?)" if close else ""
+                raise ValueError(f"{where}: unknown field{hint}; known: {', '.join(known)}")
+            if isinstance(value, bool) or not isinstance(value, int | float):
+                raise ValueError(f"{where}: must be a number, found {value!r}")
+            if not math.isfinite(value):
+                raise ValueError(f"{where}: must be finite, found {value!r}")
+            if key != "gyro_bias_rad_s" and value <= 0:
+                raise ValueError(f"{where}: must be positive, found {value!r}")
+            values[key] = float(value)
+        return cls(**values)
+
+    def to_meta(self) -> dict:
+        """The ``[calibration]`` table for ``meta.toml``."""
+        return asdict(self)
+
+    def gyro_rate(self, omega_measured_rad_s: float) -> float:
+        """Calibrated yaw rate from a raw gyro reading (inverse of Eq. 10 without noise)."""
+        return (omega_measured_rad_s - self.gyro_bias_rad_s) / self.gyro_scale
+
+
+IDENTITY = Calibration()
+
+
+def arc_step(x: float, y: float, theta: float, d_travel_m: float, d_theta_rad: float):
+    """One step along the arc of constant travel and turn (Eq. 3-7, ``"exact"``).
+
+    Scalar on purpose: online estimators call it once per message, where numpy's
+    per-call overhead would dominate.
+    """
+    half = 0.5 * d_theta_rad
+    chord = d_travel_m * (math.sin(half) / half if abs(half) > 1e-9 else 1.0 - half * half / 6)
+    heading = theta + half
+    return (
+        x + chord * math.cos(heading),
+        y + chord * math.sin(heading),
+        float(wrap_angle(theta + d_theta_rad)),
+    )
+
+
+class MotionSource:
+    """Turns ``wheels`` or ``odometry`` messages into wheel travel per interval.
+
+    Only one motion stream is used: ``wheels`` when the log has it (``available``),
+    otherwise whichever of the two arrives first. Travel is corrected by ``c_left`` and
+    ``c_right`` of ``calibration``; the yaw needs ``epsilon``, applied by the caller
+    through :meth:`turn`.
+    """
+
+    def __init__(
+        self,
+        robot: DiffDriveParams,
+        calibration: Calibration = IDENTITY,
+        available: frozenset[str] | None = None,
+    ):
+        self.robot = robot
+        self.calibration = calibration
+        self.stream: str | None = "wheels" if available and "wheels" in available else None
+        self._t_prev: float | None = None
+        self._ticks_prev: tuple[float, float] | None = None
+
+    @property
+    def wheelbase_m(self) -> float:
+        """Effective wheelbase D epsilon of Eq. 8."""
+        return self.robot.wheelbase_m * self.calibration.epsilon
+
+    def reset(self, t_s: float) -> None:
+        self._t_prev = t_s
+        self._ticks_prev = None
+
+    def _claim(self, stream: str) -> bool:
+        if self.stream is None:
+            self.stream = stream
+        return self.stream == stream
+
+    def wheels(self, t_s: float, data: dict):
+        """``(dt_s, du_left_m, du_right_m)`` for the interval ending at ``t_s``, or None."""
+        if not self._claim("wheels"):
+            return None
+        if "ticks_left" in data and "ticks_right" in data:
+            ticks = (float(data["ticks_left"]), float(data["ticks_right"]))
+            prev, self._ticks_prev = self._ticks_prev, ticks
+            dt = t_s - self._t_prev
+            self._t_prev = t_s
+            if prev is None:
+                return None
+            du_l = (ticks[0] - prev[0]) * self.robot.metres_per_tick_left
+            du_r = (ticks[1] - prev[1]) * self.robot.metres_per_tick_right
+        elif "v_left" in data and "v_right" in data:
+            dt = t_s - self._t_prev
+            self._t_prev = t_s
+            du_l, du_r = data["v_left"] * dt, data["v_right"] * dt
+        else:
+            raise ValueError(
+                "wheels.csv: needs ticks_left and ticks_right, or v_left and v_right; "
+                f"found {', '.join(k for k in data if k != 't')}"
+            )
+        return dt, du_l * self.calibration.c_left, du_r * self.calibration.c_right
+
+    def odometry(self, t_s: float, data: dict):
+        """As :meth:`wheels`, from body velocity: the robot's own wheel speeds recovered.
+
+        The robot computed ``omega`` with its nominal wheelbase, so that is the one
+        used to split ``v`` back into wheel speeds before the corrections apply.
+        """
+        if not self._claim("odometry"):
+            return None
+        dt = t_s - self._t_prev
+        self._t_prev = t_s
+        half_track = 0.5 * self.robot.wheelbase_m * data["omega"]
+        du_l = (data["v"] - half_track) * dt
+        du_r = (data["v"] + half_track) * dt
+        return dt, du_l * self.calibration.c_left, du_r * self.calibration.c_right
+
+    def travel(self, du_left_m: float, du_right_m: float) -> float:
+        """Eq. 2: travel of the axle centre."""
+        return 0.5 * (du_left_m + du_right_m)
+
+    def turn(self, du_left_m: float, du_right_m: float) -> float:
+        """Eq. 2 with Eq. 8: turn of the axle centre."""
+        return (du_right_m - du_left_m) / self.wheelbase_m
+
+
+class _DeadReckoning(Estimator):
+    calibrated: ClassVar[bool] = False
+
+    def __init__(self, robot=None, meta=None, calibration: Calibration | None = None):
+        super().__init__(robot, meta)
+        if calibration is None:
+            calibration = Calibration.from_meta(self.meta) if self.calibrated else IDENTITY
+        self.calibration = calibration
+        self.motion: MotionSource | None = None
+        self._pose = np.zeros(3)
+
+    def start(self, t_s, pose0, cov0=None):
+        self.t_s = float(t_s)
+        self._pose = np.asarray(pose0, dtype=float).copy()
+        self.motion = MotionSource(self.robot, self.calibration, self.streams_available)
+        self.motion.reset(self.t_s)
+
+    @property
+    def pose(self):
+        return self._pose.copy()
+
+    def _advance(self, inc) -> bool:
+        if inc is None:
+            return False
+        _, du_l, du_r = inc
+        self._pose = np.array(
+            arc_step(*self._pose, self.motion.travel(du_l, du_r), self.motion.turn(du_l, du_r))
+        )
+        return True
+
+    def on_wheels(self, t_s, data):
+        return self._advance(self.motion.wheels(t_s, data))
+
+    def on_odometry(self, t_s, data):
+        return self._advance(self.motion.odometry(t_s, data))
+
+
+@register_method("odometry")
+class Odometry(_DeadReckoning):
+    """Uncalibrated dead reckoning with the nominal robot (Eq. 1-7); no covariance kept."""
+
+
+@register_method("calibrated_odometry")
+class CalibratedOdometry(_DeadReckoning):
+    """Dead reckoning with the corrections of ``[calibration]`` (Eq. 8, UMBmark c_L, c_R)."""
+
+    calibrated = True
