@@ -135,7 +135,9 @@ class IncrementalEncoder:
         err = params.edge_position_std_counts * rng.standard_normal(n)
         self.edge_error_counts = np.clip(err, -0.45, 0.45)
         """Fixed position error of each edge of one revolution, in count pitches."""
-        self._zero = int(self._raw(np.zeros(1))[0])
+        self.zero_edge = int(self._raw(self.disc_angle(np.zeros(1)))[0])
+        """Index of the last edge at or below shaft angle 0, where the counter reads 0:
+        a count ``c`` means edge ``c + zero_edge`` was the last one passed."""
         self._missed = 0  # signed sum of edges lost so far
         self._last_count: int | None = None
         self._last_t: float | None = None
@@ -180,7 +182,7 @@ class IncrementalEncoder:
         """
         th = _as_1d(shaft_angle_rad, "shaft_angle_rad")
         if t_s is None:
-            out = self._raw(self.disc_angle(th)) - self._zero - self._missed
+            out = self._raw(self.disc_angle(th)) - self.zero_edge - self._missed
         else:
             t = _as_1d(t_s, "t_s")
             if t.shape != th.shape:
@@ -203,8 +205,8 @@ class IncrementalEncoder:
 
     def _current_count(self, first_angle) -> int:
         if self._last_disc is None:
-            return int(self._raw(self.disc_angle(first_angle))[0]) - self._zero - self._missed
-        return int(self._raw(np.array([self._last_disc]))[0]) - self._zero - self._missed
+            return int(self._raw(self.disc_angle(first_angle))[0]) - self.zero_edge - self._missed
+        return int(self._raw(np.array([self._last_disc]))[0]) - self.zero_edge - self._missed
 
     # -- edges -----------------------------------------------------------------------
     def edges(self, t_s, shaft_angle_rad) -> tuple[np.ndarray, np.ndarray]:
