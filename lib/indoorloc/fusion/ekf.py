@@ -53,9 +53,12 @@ __all__ = [
     "EKFParams",
     "FilterpyEKF",
     "GyroScaleParams",
+    "beacon_model",
     "calibrate_mount_yaw",
+    "landmark_model",
     "nees",
     "sensor_mount",
+    "unicycle_step",
 ]
 
 SENSOR_NAMES = {
@@ -159,6 +162,79 @@ class EKFParams:
     reset the pose to the next fix."""
     use_beacon_heading: bool = True
     """False: beacon fixes update position only (used to calibrate a mounting yaw)."""
+
+
+def beacon_model(x, mount) -> tuple[tuple[float, float, float], np.ndarray]:
+    """Predicted beacon reading (sensor x, y, theta in the room) and its Jacobian (3, 4).
+
+    The sensor sits at ``mount`` = (x_m, y_m, theta_rad) in the base frame.
+    """
+    mx, my, mt = mount
+    c, s = math.cos(x[2]), math.sin(x[2])
+    a, b = -(s * mx + c * my), c * mx - s * my  # d(sensor x, y)/d(theta)
+    H = np.array([[1.0, 0.0, a, 0.0], [0.0, 1.0, b, 0.0], [0.0, 0.0, 1.0, 0.0]])
+    return (x[0] + c * mx - s * my, x[1] + s * mx + c * my, _wrap(x[2] + mt)), H
+
+
+def landmark_model(x, mount, landmark_xy) -> tuple[tuple[float, float], np.ndarray]:
+    """Predicted range and bearing from the mounted sensor to a landmark, and H (2, 4)."""
+    mx, my, mt = mount
+    c, s = math.cos(x[2]), math.sin(x[2])
+    a, b = -(s * mx + c * my), c * mx - s * my
+    dx = landmark_xy[0] - (x[0] + c * mx - s * my)
+    dy = landmark_xy[1] - (x[1] + s * mx + c * my)
+    q = dx * dx + dy * dy
+    r = math.sqrt(q)
+    H = np.array(
+        [
+            [-dx / r, -dy / r, -(dx * a + dy * b) / r, 0.0],
+            [dy / q, -dx / q, (dy * a - dx * b) / q - 1.0, 0.0],
+        ]
+    )
+    return (r, _wrap(math.atan2(dy, dx) - x[2] - mt)), H
+
+
+def unicycle_step(x, dt: float, dP: float, w: float, gyro: bool, scale_tau_s=None):
+    """The prediction's mean and Jacobian for a state of 4 (or 5, with a gyro scale error).
+
+    Heading increment ``(w - b) / (1 + s) dt`` with the gyro (``w`` its raw rate, thesis
+    Eq. 10 solved for the true rate), ``w dt`` from the wheels; the position follows
+    the mid-point heading. With ``scale_tau_s`` the scale error ``s`` is a first-order
+    Gauss-Markov state (Eq. 11) of that time constant.
+
+    Returns
+    -------
+    x_new : ndarray (n,)
+    F : ndarray (n, n)
+        d x_new / d x.
+    g_th : ndarray (n,)
+        d x_new / d(heading increment): how heading noise enters the state.
+    """
+    x = np.asarray(x, dtype=float)
+    n = len(x)
+    th, b = x[2], x[3]
+    s = x[4] if n > 4 else 0.0
+    if gyro:
+        rate = (w - b) / (1.0 + s)
+        dth_db, dth_ds = -dt / (1.0 + s), -rate * dt / (1.0 + s)
+    else:
+        rate, dth_db, dth_ds = w, 0.0, 0.0
+    dth = rate * dt
+    m = th + 0.5 * dth
+    dx, dy = dP * math.cos(m), dP * math.sin(m)
+    g_th = np.zeros(n)
+    g_th[:3] = (-0.5 * dy, 0.5 * dx, 1.0)
+    F = np.eye(n)
+    F[0, 2], F[1, 2] = -dy, dx
+    F[:, 3] += g_th * dth_db
+    x_new = x.copy()
+    x_new[:3] = (x[0] + dx, x[1] + dy, _wrap(th + dth))
+    if n > 4:
+        F[:, 4] += g_th * dth_ds
+        phi = math.exp(-dt / scale_tau_s)
+        F[4, 4] = phi
+        x_new[4] = phi * s
+    return x_new, F, g_th
 
 
 def _chi2_gates(prob: float) -> dict[int, float]:
@@ -396,20 +472,14 @@ class EKF(Estimator):
     def on_beacon(self, t_s: float, d: dict):
         self._advance(t_s)
         p = self.params
-        x, y, th = self._x[:3]
-        mx, my, mt = self.beacon_mount
-        c, s = math.cos(th), math.sin(th)
-        px, py = x + c * mx - s * my, y + s * mx + c * my
+        (px, py, pth), H = beacon_model(self._x, self.beacon_mount)
         if "var_x" in d:
             R = np.diag([float(d["var_x"]), float(d["var_y"]), float(d["var_theta"])])
         else:
             sxy, sth = p.beacon.std(px, py)
             R = np.diag([sxy * sxy, sxy * sxy, sth * sth])
-        H = np.array(
-            [[1.0, 0, -(s * mx + c * my), 0], [0, 1.0, c * mx - s * my, 0], [0, 0, 1.0, 0]]
-        )
         zx, zy = float(d["x"]), float(d["y"])
-        r_th, ambiguous = self._heading_residual(float(d["theta"]), th + mt, R[2, 2])
+        r_th, ambiguous = self._heading_residual(float(d["theta"]), pth, R[2, 2])
         if ambiguous or not p.use_beacon_heading:
             ok = self._update(t_s, "beacon", np.array([zx - px, zy - py]), H[:2], R[:2, :2])
         else:
@@ -467,24 +537,13 @@ class EKF(Estimator):
             return False
         self._advance(t_s)
         p = self.params
-        x, y, th = self._x[:3]
-        mx, my, mt = self.landmark_mount
-        c, s = math.cos(th), math.sin(th)
-        a, bb = -(s * mx + c * my), c * mx - s * my  # d(sensor x, y)/d(theta)
-        dx, dy = lm[0] - (x + c * mx - s * my), lm[1] - (y + s * mx + c * my)
-        q = dx * dx + dy * dy
-        r = math.sqrt(q)
-        H = np.array(
-            [
-                [-dx / r, -dy / r, -(dx * a + dy * bb) / r, 0.0],
-                [dy / q, -dx / q, (dy * a - dx * bb) / q - 1.0, 0.0],
-            ]
-        )
+        (sx, sy, _), _ = beacon_model(self._x, self.landmark_mount)
+        if math.hypot(lm[0] - sx, lm[1] - sy) < 1e-3:
+            return False  # on the landmark: its bearing is undefined
+        (r, bearing), H = landmark_model(self._x, self.landmark_mount, lm)
         sr = max(p.landmark_range_std_m, p.landmark_range_rel * float(d["range"]))
         R = np.diag([sr * sr, p.landmark_bearing_std_rad**2])
-        innov = np.array(
-            [float(d["range"]) - r, _wrap(float(d["bearing"]) - (math.atan2(dy, dx) - th - mt))]
-        )
+        innov = np.array([float(d["range"]) - r, _wrap(float(d["bearing"]) - bearing)])
         return self._update(t_s, "landmark_obs", innov, H, R)
 
     def _update(self, t_s: float, stream: str, innov, H, R) -> bool:
@@ -596,29 +655,11 @@ class FilterpyEKF(EKF):
         return float(self.kf.x[4]) if self.scale else 0.0
 
     def _predict(self, dt: float, dP: float, w: float, gyro: bool, q_th: float) -> None:
-        n = self.n_state
-        x = self.kf.x
-        th, b = x[2], x[3]
-        s = x[4] if self.scale else 0.0
-        F = np.eye(n)
-        if gyro:
-            rate = (w - b) / (1.0 + s)
-            dth_db = -dt / (1.0 + s)
-            dth_ds = -rate * dt / (1.0 + s)
-        else:
-            rate, dth_db, dth_ds = w, 0.0, 0.0
-        dth = rate * dt
-        m = th + 0.5 * dth
+        tau = self.scale.time_constant_s if self.scale else None
+        x_new, F, g_th = unicycle_step(self.kf.x, dt, dP, w, gyro, tau)
+        m = self.kf.x[2] + 0.5 * angle_diff(x_new[2], self.kf.x[2])
         c, sn = math.cos(m), math.sin(m)
-        dx, dy = dP * c, dP * sn
-        # d(x', y', th') / d(dth): the mid-point heading moves half as much
-        g_th = np.zeros(n)
-        g_th[:3] = (-0.5 * dy, 0.5 * dx, 1.0)
-        F[0, 2], F[1, 2] = -dy, dx
-        F[:, 3] += g_th * dth_db
-        x_new = x.copy()
-        x_new[:3] = (x[0] + dx, x[1] + dy, wrap_angle(th + dth))
-        G = np.zeros((n, 2))
+        G = np.zeros((self.n_state, 2))
         G[:2, 0] = (c, sn)
         G[:2, 1] = (-sn, c)
         p = self.params
@@ -626,10 +667,7 @@ class FilterpyEKF(EKF):
         Q += q_th * np.outer(g_th, g_th)
         Q[3, 3] += p.bias_rw_var_rad2_s3 * dt
         if self.scale:
-            F[:, 4] += g_th * dth_ds
-            phi = math.exp(-dt / self.scale.time_constant_s)
-            F[4, 4] = phi
-            x_new[4] = phi * x[4]
+            phi = F[4, 4]
             Q[4, 4] += self.scale.std**2 * (1.0 - phi * phi)
         self.kf.F, self.kf.Q = F, Q
         self.kf.predict(u=x_new)
@@ -696,8 +734,12 @@ def calibrate_mount_yaw(log, max_range_m: float | None = None, params: EKFParams
 
     Returns
     -------
-    float
-        Mounting yaw in radians, to write to ``[sensors.northstar.mount] theta_rad``.
+    yaw_rad : float
+        Mounting yaw, to write to ``[sensors.northstar.mount] theta_rad``.
+    std_rad : float
+        A conservative uncertainty: the filter's mean heading std over the fixes used
+        (its heading errors are correlated in time, so averaging them gains less than
+        sqrt(n); on matched logs the true error is a quarter of this).
     """
     from .base import localize
 
@@ -719,4 +761,5 @@ def calibrate_mount_yaw(log, max_range_m: float | None = None, params: EKFParams
     d = angle_diff(fixes["theta"].to_numpy()[near], th)
     if len(d) == 0:
         raise ValueError(f"no beacon fix within {reach} m of the projector to calibrate from")
-    return float(np.angle(np.mean(np.exp(1j * d))))
+    sd = np.sqrt(np.interp(t, track["t"], track["cov_tt"]).mean())
+    return float(np.angle(np.mean(np.exp(1j * d)))), float(sd)

@@ -1,0 +1,243 @@
+"""The EKF: its equations (against filterpy and finite differences), its consistency on
+data drawn from its own model, and what it estimates (gyro bias, mounting yaw)."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import replace
+
+import numpy as np
+import pandas as pd
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from scipy.stats import chi2
+
+from indoorloc.experiments.consistent_filter import MatchedConfig, matched_log
+from indoorloc.fusion import localize, make
+from indoorloc.fusion.batch import run_logs
+from indoorloc.fusion.ekf import (
+    EKF,
+    EKFParams,
+    FilterpyEKF,
+    GyroScaleParams,
+    beacon_model,
+    calibrate_mount_yaw,
+    landmark_model,
+    nees,
+    unicycle_step,
+)
+from indoorloc.geometry import angle_diff
+from indoorloc.logs import Log
+
+STOPS = MatchedConfig(duration_s=60.0, stop_every_s=10.0, stop_s=3.0)
+
+
+def _errors(est: pd.DataFrame, gt: pd.DataFrame):
+    gx = np.interp(est.t, gt.t, gt.x)
+    gy = np.interp(est.t, gt.t, gt.y)
+    gth = np.interp(est.t, gt.t, np.unwrap(gt.theta))
+    return np.hypot(est.x - gx, est.y - gy).to_numpy(), angle_diff(est.theta.to_numpy(), gth)
+
+
+def test_fast_path_equals_filterpy_ekf():
+    """The plain-float filter and filterpy's EKF run the same equations: equal to 1e-9."""
+    cfg = replace(STOPS, landmark_period_s=0.2, flip_prob=0.5, spurious_frac=0.1)
+    log = matched_log(np.random.default_rng(3), cfg)
+    fast = make("ekf", log, landmarks=log.landmarks)
+    ref = make("ekf_filterpy", log, landmarks=log.landmarks)
+    a, b = localize(log, fast), localize(log, ref)
+    assert len(a) == len(b) > 3000
+    assert np.abs(a.to_numpy() - b.to_numpy()).max() < 1e-9
+    assert np.abs(fast.P - ref.P).max() < 1e-12
+    assert fast.flips == ref.flips > 0
+
+
+def test_batch_equals_separate_runs():
+    logs = [
+        matched_log(np.random.default_rng(s), replace(STOPS, flip_prob=0.5, spurious_frac=0.1))
+        for s in range(3)
+    ]
+    out = run_logs(logs)
+    for i, log in enumerate(logs):
+        est = localize(log, "ekf")
+        assert np.array_equal(est.t.to_numpy(), out["t"])
+        assert np.abs(est[["x", "y", "theta"]].to_numpy() - out["x"][i, :, :3]).max() < 1e-9
+        assert np.abs(est.cov_xx.to_numpy() - out["P"][i, :, 0, 0]).max() < 1e-12
+
+
+def _numeric_jacobian(f, x, eps=1e-6):
+    x = np.asarray(x, dtype=float)
+    cols = []
+    for j in range(len(x)):
+        d = np.zeros_like(x)
+        d[j] = eps
+        diff = np.asarray(f(x + d)) - np.asarray(f(x - d))
+        cols.append(np.angle(np.exp(1j * diff)) / (2 * eps))  # angles: wrap the difference
+    return np.column_stack(cols)
+
+
+poses = st.tuples(
+    st.floats(-3, 3), st.floats(-3, 3), st.floats(-math.pi, math.pi), st.floats(-0.05, 0.05)
+)
+mounts = st.tuples(st.floats(-0.3, 0.3), st.floats(-0.3, 0.3), st.floats(-math.pi, math.pi))
+
+
+@settings(max_examples=60, deadline=None)
+@given(poses, mounts, st.tuples(st.floats(-4, 4), st.floats(-4, 4)))
+def test_measurement_jacobians_match_finite_differences(x, mount, lm):
+    x = np.array(x)
+    _, H = beacon_model(x, mount)
+    assert np.abs(H - _numeric_jacobian(lambda v: beacon_model(v, mount)[0], x)).max() < 1e-6
+    (sx, sy, _), _ = beacon_model(x, mount)  # where the sensor sits
+    r = math.hypot(lm[0] - sx, lm[1] - sy)
+    if r > 0.3:  # bearing is singular on the landmark itself
+        _, H = landmark_model(x, mount, lm)
+        J = _numeric_jacobian(lambda v: landmark_model(v, mount, lm)[0], x)
+        assert np.abs(H - J).max() < 1e-5 * max(1.0, 1.0 / r**2)
+
+
+@settings(max_examples=60, deadline=None)
+@given(
+    poses,
+    st.floats(-0.1, 0.1),
+    st.floats(0.001, 0.5),
+    st.floats(-0.3, 0.3),
+    st.floats(-2, 2),
+    st.booleans(),
+)
+def test_motion_jacobian_matches_finite_differences(x, s, dt, dP, w, gyro):
+    x5 = np.array([*x, s])
+    _, F, _ = unicycle_step(x5, dt, dP, w, gyro, scale_tau_s=100.0)
+    J = _numeric_jacobian(lambda v: unicycle_step(v, dt, dP, w, gyro, 100.0)[0], x5)
+    assert np.abs(F - J).max() < 1e-6
+
+
+def _nees_runs(logs, out):
+    rows = []
+    for i, log in enumerate(logs):
+        gt = log.ground_truth
+        est = pd.DataFrame({"t": out["t"], "x": out["x"][i, :, 0], "y": out["x"][i, :, 1]})
+        est["theta"] = out["x"][i, :, 2]
+        P = out["P"][i]
+        for name, (j, k) in {
+            "cov_xx": (0, 0),
+            "cov_xy": (0, 1),
+            "cov_xt": (0, 2),
+            "cov_yy": (1, 1),
+            "cov_yt": (1, 2),
+            "cov_tt": (2, 2),
+        }.items():
+            est[name] = P[:, j, k]
+        rows.append(nees(est, gt))
+    return np.array(rows)
+
+
+def test_nees_inside_chi_square_band_on_matched_data():
+    """Consistency, not only accuracy (Bar-Shalom et al. 2001, Sec. 5.4).
+
+    30 runs drawn from the filter's own model: the run-averaged NEES at each instant
+    lies in the two-sided 95 % band of chi2(3 M) / M for 95 % of the instants when the
+    filter is consistent; 88 % leaves room for the instants' correlation in one sample.
+    """
+    M = 30
+    logs = [matched_log(np.random.default_rng(100 + s), STOPS) for s in range(M)]
+    ne = _nees_runs(logs, run_logs(logs))
+    avg = ne.mean(axis=0)
+    lo, hi = chi2.ppf(0.025, 3 * M) / M, chi2.ppf(0.975, 3 * M) / M
+    inside = ((avg > lo) & (avg < hi)).mean()
+    assert inside > 0.88
+    assert 2.7 < ne.mean() < 3.3
+
+
+def test_nis_averages_its_degrees_of_freedom():
+    log = matched_log(np.random.default_rng(7), replace(STOPS, landmark_period_s=0.2))
+    est = make("ekf", log, landmarks=log.landmarks)
+    localize(log, est)
+    nis = est.nis_frame()
+    for stream, dof in (("landmark_obs", 2), ("gyro", 1)):
+        x = nis[(nis.stream == stream) & nis.accepted].nis
+        # mean of n chi2(dof) draws: sd sqrt(2 dof / n); 4 sd
+        assert abs(x.mean() - dof) < 4 * math.sqrt(2 * dof / len(x)), stream
+
+
+def test_gyro_bias_is_learnt_at_the_stops():
+    bias = math.radians(0.3)
+    log = matched_log(np.random.default_rng(11), replace(STOPS, gyro_bias_rad_s=bias))
+    est = make("ekf", log)
+    localize(log, est)
+    sd = math.sqrt(est.P[3, 3])
+    assert abs(est.gyro_bias_rad_s - bias) < 3 * sd
+    assert sd < 0.1 * bias  # 13 s of standstill pin it to better than 10 %
+
+
+def test_mounting_pose_is_honoured_and_its_yaw_calibrated():
+    mount = (-0.15, 0.05, math.radians(20.0))
+    log = matched_log(np.random.default_rng(5), replace(STOPS, beacon_mount=mount))
+    err_right, _ = _errors(localize(log, "ekf"), log.ground_truth)
+    wrong = Log({**log.meta, "sensors": {}}, log.streams)
+    err_wrong, _ = _errors(localize(wrong, "ekf"), log.ground_truth)
+    assert np.sqrt(np.mean(err_right**2)) < 0.03
+    assert np.sqrt(np.mean(err_wrong**2)) > 2 * np.sqrt(np.mean(err_right**2))
+    yaw, sd = calibrate_mount_yaw(log)
+    assert sd < math.radians(2.0)
+    assert abs(yaw - mount[2]) < 3 * sd
+
+
+def test_heading_flips_are_recognised():
+    """Half the fixes beyond 1.5 m reflect their heading; the filter takes them back."""
+    clean = matched_log(np.random.default_rng(9), STOPS)
+    flipped = matched_log(np.random.default_rng(9), replace(STOPS, flip_prob=0.5))
+    est = make("ekf", flipped)
+    _, dth_flip = _errors(localize(flipped, est), flipped.ground_truth)
+    _, dth_clean = _errors(localize(clean, "ekf"), clean.ground_truth)
+    n_flipped = int((np.abs(angle_diff(flipped.beacon.theta, clean.beacon.theta)) > 0.2).sum())
+    assert n_flipped > 20
+    assert est.flips >= 0.8 * n_flipped
+    rms = lambda e: float(np.sqrt(np.mean(e**2)))  # noqa: E731
+    assert rms(dth_flip) < 1.1 * rms(dth_clean)
+
+
+def test_ticks_odometry_and_speeds_agree():
+    log = matched_log(np.random.default_rng(2), STOPS)
+    w = log.wheels
+    r = make("ekf", log).robot
+    dt = np.diff(np.r_[0.0, w.t])
+    ticks = pd.DataFrame(
+        {
+            "t": np.r_[0.0, w.t],
+            "ticks_left": np.r_[0, np.round(np.cumsum(w.v_left * dt) / r.metres_per_tick_left)],
+            "ticks_right": np.r_[0, np.round(np.cumsum(w.v_right * dt) / r.metres_per_tick_right)],
+        }
+    ).astype({"ticks_left": int, "ticks_right": int})
+    odo = pd.DataFrame(
+        {"t": w.t, "v": 0.5 * (w.v_left + w.v_right), "omega": (w.v_right - w.v_left) / 0.33}
+    )
+    base = localize(log, "ekf")
+    other = {k: v for k, v in log.streams.items() if k != "wheels"}
+    by_ticks = localize(Log(log.meta, {**other, "wheels": ticks}), "ekf")
+    by_odo = localize(Log(log.meta, {**other, "odometry": odo}), "ekf")
+    xy = ["x", "y"]
+    assert np.abs(by_odo[xy].to_numpy() - base[xy].to_numpy()).max() < 1e-9
+    common = base.t.isin(by_ticks.t).to_numpy()
+    # one tick is 16 um of rim travel: quantised counts move the estimate by < 1 mm
+    d = by_ticks.set_index("t").loc[base.t[common], xy].to_numpy() - base[common][xy].to_numpy()
+    assert np.abs(d).max() < 1e-3
+
+
+def test_scale_factor_state_finds_the_gyro_scale_error():
+    """A gyro reading 3 % high: the fifth state finds the scale from the beacon fixes."""
+    log = matched_log(np.random.default_rng(4), replace(STOPS, duration_s=120.0))
+    g = log.gyro.copy()
+    g["omega_z"] = 1.03 * (g.omega_z - math.radians(0.3)) + math.radians(0.3)
+    scaled = Log(log.meta, {**log.streams, "gyro": g})
+    est = FilterpyEKF(scaled.robot, scaled.meta, scale=GyroScaleParams())
+    localize(scaled, est)
+    assert abs(est.gyro_scale - 0.03) < max(3 * math.sqrt(est.P[4, 4]), 0.005)
+
+
+def test_unknown_landmark_warns_and_is_skipped():
+    log = matched_log(np.random.default_rng(1), replace(STOPS, landmark_period_s=0.5))
+    est = EKF(log.robot, log.meta, EKFParams(), landmarks=log.landmarks.iloc[:2])
+    with pytest.warns(RuntimeWarning, match="not in the map"):
+        localize(log, est)
