@@ -1,0 +1,52 @@
+"""The simulated lab: the thesis's room and robot, in PyBullet and as a kinematic twin.
+
+Two engines behind one interface (:class:`~.engine.LabSimulator`):
+
+:class:`~.pybullet_lab.PyBulletLab`
+    rigid-body physics at 240 Hz: the robot from a URDF generated from its parameters,
+    wheels driven by velocity-controlled motors, a caster, and the thesis's floor
+    defects (bumps, a crack, a slippery patch, carpet) as parts of the scene.
+:class:`~.kinematic.KinematicLab`
+    pure numpy, the same commands, sensors and log, no slip: fast enough for
+    Monte Carlo runs.
+
+Both take a :class:`~.world.LabWorld`, a true and a nominal
+:class:`~indoorloc.robot.DiffDriveParams`, a :class:`~.sensors_rig.RigConfig` and a
+seed; both step on wheel-speed commands (``step``, ``drive``, ``run(controller)``),
+expose the truth (``pose``) and the sensor readings (``latest``, ``new_messages``),
+and write a :class:`~indoorloc.logs.Log` (``to_log``). :mod:`.scenarios` holds the
+thesis's runs.
+"""
+
+from __future__ import annotations
+
+from .engine import LabSimulator
+from .kinematic import KinematicLab
+from .sensors_rig import Mount, RigConfig, SensorModels
+from .world import LabWorld, thesis_lab, umbmark_hall
+
+__all__ = [
+    "ENGINES",
+    "KinematicLab",
+    "LabSimulator",
+    "LabWorld",
+    "Mount",
+    "RigConfig",
+    "SensorModels",
+    "make_simulator",
+    "thesis_lab",
+    "umbmark_hall",
+]
+
+ENGINES = ("pybullet", "kinematic")
+
+
+def make_simulator(engine: str = "kinematic", **kwargs) -> LabSimulator:
+    """A simulator by engine name; keyword arguments as for :class:`LabSimulator`."""
+    if engine == "kinematic":
+        return KinematicLab(**kwargs)
+    if engine == "pybullet":
+        from .pybullet_lab import PyBulletLab  # imports pybullet only when asked for
+
+        return PyBulletLab(**kwargs)
+    raise ValueError(f"engine must be one of {', '.join(ENGINES)}, not {engine!r}")
