@@ -26,6 +26,9 @@ from ..estimators.speed import (
     least_squares_speed,
     mt_speed,
     relative_error_percent,
+    sampling_time_exponential,
+    sampling_time_linear,
+    sampling_time_nonlinear,
     t_method_speed,
 )
 from ..sensors.encoder import IncrementalEncoder
@@ -35,13 +38,17 @@ from . import register
 __all__ = [
     "CASES",
     "ESTIMATORS",
+    "READINGS",
     "THESIS_TABLE2",
     "case",
     "convergence_time",
     "error_stats",
     "estimate_all",
     "ramp_delays",
+    "readings_table",
     "speed_sweep",
+    "tradeoff",
+    "window_sweep",
 ]
 
 ESTIMATORS = (
@@ -186,6 +193,25 @@ def case(
     }
 
 
+def _ramp_record(speed_rad_s: float, accel_rad_s2: float, duration_s: float, p: RigParams):
+    """An ideal encoder of the rig's resolution on a ramp centred on ``speed_rad_s``."""
+    dt = 1.0 / p.sim_rate_hz
+    t = np.arange(round(duration_s / dt) + 1) * dt
+    w_start = speed_rad_s - accel_rad_s2 * duration_s / 2
+    theta = w_start * t + 0.5 * accel_rad_s2 * t**2
+    enc_p = p.encoder.ideal()
+    enc = IncrementalEncoder(enc_p, np.random.default_rng(0))
+    start = int(enc.counts(theta[:1])[0])
+    te, ce = enc.edges(t, theta)
+    counter = DaqCounter(te, ce, start, 0.0, np.random.default_rng(0))
+    return counter, te, ce, enc_p, w_start
+
+
+def _delay(tk, w, w_start, accel_rad_s2, t_from_s) -> float:
+    sel = (tk >= t_from_s) & np.isfinite(w)
+    return float(np.mean((w_start + accel_rad_s2 * tk[sel] - w[sel]) / accel_rad_s2))
+
+
 def ramp_delays(
     speed_rad_s: float,
     accel_rad_s2: float = 200.0,
@@ -200,15 +226,7 @@ def ramp_delays(
     the mean of ``(true speed - estimate) / acceleration`` at the estimates' times.
     """
     p = params or RigParams()
-    dt = 1.0 / p.sim_rate_hz
-    t = np.arange(round(duration_s / dt) + 1) * dt
-    w_start = speed_rad_s - accel_rad_s2 * duration_s / 2
-    theta = w_start * t + 0.5 * accel_rad_s2 * t**2
-    enc_p = p.encoder.ideal()
-    enc = IncrementalEncoder(enc_p, np.random.default_rng(0))
-    start = int(enc.counts(theta[:1])[0])
-    te, ce = enc.edges(t, theta)
-    counter = DaqCounter(te, ce, start, 0.0, np.random.default_rng(0))
+    counter, te, ce, enc_p, w_start = _ramp_record(speed_rad_s, accel_rad_s2, duration_s, p)
     est = estimate_all(
         counter,
         te,
@@ -220,11 +238,110 @@ def ramp_delays(
         enc_p.capture_clock_hz,
         p.sample_period_s,
     )
-    out = {}
-    for k, (tk, w) in est.items():
-        sel = (tk >= t_from_s) & np.isfinite(w)
-        out[k] = float(np.mean((w_start + accel_rad_s2 * tk[sel] - w[sel]) / accel_rad_s2))
+    return {k: _delay(tk, w, w_start, accel_rad_s2, t_from_s) for k, (tk, w) in est.items()}
+
+
+def tradeoff(
+    case_result: dict,
+    ls_edges=(16, 64, 256, 512),
+    kalman_psd=(10.0, 100.0, 1e3, 1e4, 1e5),
+    accel_rad_s2: float = 200.0,
+    t_from_s: float = 1.0,
+) -> dict:
+    """Error against delay for the least-squares window and the Kalman bandwidth.
+
+    Errors (mean Eq. 18, %) on the run of ``case_result`` (from :func:`case`), delays on
+    the ramp of :func:`ramp_delays` at the same speed. Returns ``{"least_squares":
+    [(n_edges, delay_s, error), ...], "kalman": [(psd, delay_s, error), ...]}``.
+    """
+    run = case_result["run"]
+    enc = run.params.encoder
+    speed = float(np.mean(run.tach_rpm[run.tach_gate_start_s >= t_from_s])) * RPM
+    _, te_r, ce_r, _, w_start = _ramp_record(speed, accel_rad_s2, 0.6, run.params)
+    tk = np.arange(1, round(run.duration_s / run.params.sample_period_s) + 1) * 1e-3
+    tr = np.arange(1, 601) * 1e-3
+
+    def point(f):
+        err = error_stats(run, tk, f(run.edge_times_s, run.edge_counts, tk), t_from_s)["mean"]
+        return _delay(tr, f(te_r, ce_r, tr), w_start, accel_rad_s2, 0.1), err
+
+    out = {"least_squares": [], "kalman": []}
+    for n in ls_edges:
+        d, e = point(lambda te, ce, t, n=n: least_squares_speed(te, ce, t, run.rad_per_count, n))
+        out["least_squares"].append((int(n), d, e))
+    for q in kalman_psd:
+        kp = KalmanSpeedParams(accel_psd_rad2_s3=float(q))
+        d, e = point(
+            lambda te, ce, t, kp=kp: kalman_speed(
+                te, ce, t, run.rad_per_count, enc.capture_clock_hz, kp
+            )
+        )
+        out["kalman"].append((float(q), d, e))
     return out
+
+
+def window_sweep(
+    case_result: dict, periods_s=(0.5e-3, 1e-3, 2e-3, 4e-3, 8e-3), t_from_s: float = 1.0
+) -> list[float]:
+    """Mean Eq. 18 error (%) of counts over a fixed window, for several windows.
+
+    The classical method (Eq. 13) with ``period_s`` in place of 1 ms, on the same run:
+    how long a window the error figures of Table 2 would take.
+    """
+    run = case_result["run"]
+    return [
+        error_stats(
+            run,
+            *classical_speed(run.counter(), run.duration_s, float(T), run.rad_per_count),
+            t_from_s,
+        )["mean"]
+        for T in periods_s
+    ]
+
+
+READINGS = {
+    "exponential": {
+        "w and w0 in the same unit (ours)": lambda w, wb, p: sampling_time_exponential(w, p),
+        "w in rad/s over w0 in rpm": lambda w, wb, p: sampling_time_exponential(
+            w, p, mixed_units=True
+        ),
+    },
+    "linear": {
+        "w in rad/s (ours)": lambda w, wb, p: sampling_time_linear(w, p),
+        "w in rpm": lambda w, wb, p: sampling_time_linear(w, p, speed_in_rpm=True),
+    },
+    "nonlinear": {
+        "ratio of the last two estimates (ours)": sampling_time_nonlinear,
+    },
+}
+"""The readings of Table 1 the chapter compares: ``law(w_last, w_before, params)``."""
+
+
+def readings_table(cases: dict, t_from_s: float = 1.0) -> list[dict]:
+    """Sampling time at the steady speed and error of each reading, at both speeds.
+
+    ``cases`` maps ``"low"``/``"high"`` to :func:`case` results. A reading whose
+    sampling time is not positive at a speed gets no error (NaN): no program can wait a
+    negative time.
+    """
+    rows = []
+    for law, readings in READINGS.items():
+        for reading, f in readings.items():
+            row = {"law": law, "reading": reading}
+            for name, c in cases.items():
+                run, table1 = c["run"], c["table1"]
+                w = float(np.mean(run.tach_rpm[run.tach_gate_start_s >= t_from_s])) * RPM
+                tn = float(f(w, w, table1))
+                row[f"T_N {name} (ms)"] = tn * 1e3
+                err = math.nan
+                if tn > 0:
+                    t, est, _ = adaptive_speed(
+                        f, run.counter(), run.duration_s, run.rad_per_count, table1
+                    )
+                    err = error_stats(run, t, est, t_from_s)["mean"]
+                row[f"error {name} (%)"] = err
+            rows.append(row)
+    return rows
 
 
 def speed_sweep(
