@@ -13,8 +13,13 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from synthetic import SyntheticRun, make_log, pose_error, truth
 
+from indoorloc.experiments.fusion_thesis import (
+    gyro_bias_calibration,
+    thesis_calibration,
+    with_wheel_slip,
+)
 from indoorloc.fusion import localize, make
-from indoorloc.fusion.gyrodometry import ThesisRateFilter
+from indoorloc.fusion.gyrodometry import ThesisKFParams, ThesisRateFilter, steady_state_gain
 from indoorloc.fusion.odometry import Calibration
 from indoorloc.logs import Log, Message
 
@@ -158,6 +163,16 @@ def test_thesis_rate_filter_blends_mostly_gyro_into_the_yaw_rate():
     _, yaw = f.step(0.2, 0.2, 0.1)
     assert 0.85 < f.K[2, 2] < 0.95
     assert 0.085 < yaw < 0.095
+
+
+@pytest.mark.parametrize("q33", [1e-4, 1.0])
+def test_steady_state_gain_is_where_the_filter_settles(q33):
+    params = ThesisKFParams(q_diag=(1.5, 1.5, q33))
+    K, _ = steady_state_gain(0.33, params)
+    f = ThesisRateFilter(0.33, params)
+    for _ in range(300):
+        f.step(0.2, 0.25, 0.1)
+    assert np.abs(f.K - K).max() < 1e-10
 
 
 def test_gyrodometry_removes_the_heading_drift_of_a_wheelbase_error():
@@ -370,3 +385,42 @@ def test_non_finite_measurements_are_rejected_with_a_warning(stream):
     assert a.rejected == [bad]
     assert np.isfinite(a.pose).all() and np.isfinite(a.cov).all()
     np.testing.assert_array_equal(a.pose, b.pose)
+
+
+# --- the chapters' calibration and slip helpers ------------------------------------------
+
+
+def test_gyro_bias_is_the_mean_at_rest():
+    run = SyntheticRun(
+        segments=((0.0, 0.0, 20.0), *LOOP, (0.0, 0.0, 20.0)),
+        wheel_layout="ticks",
+        gyro_bias_rad_s=0.005,
+        gyro_noise_rad_s=0.003,
+    )
+    cal = gyro_bias_calibration(make_log(run, seed=9))
+    # ~380 samples at rest (two 20 s stops less the 0.5 s margins): sigma ~ 1.5e-4 rad/s
+    assert cal.gyro_bias_rad_s == pytest.approx(0.005, abs=6e-4)
+    assert cal.epsilon == 1.0
+
+
+def test_a_wheel_slip_turns_odometry_and_the_switching_rule_catches_it():
+    log = make_log(SyntheticRun(segments=LOOP, wheel_layout="ticks", gyro_noise_rad_s=0.001))
+    slipped = with_wheel_slip(log, 12.0, 0.02)
+    before = errors(log, localize(log, "calibrated_odometry"))[-1, 1]
+    after = errors(slipped, localize(slipped, "calibrated_odometry"))[-1, 1]
+    assert after - before == pytest.approx(0.02 / 0.33, rel=1e-3)
+    est = make("gyrodometry_switching", slipped)
+    out = localize(slipped, est)
+    assert est.switched_t_s == pytest.approx([12.0])
+    assert errors(slipped, out)[-1, 1] < 0.05 * after
+
+
+def test_thesis_calibration_recovers_epsilon_of_the_simulated_robot():
+    from indoorloc.simulation.scenarios import LAB_ROBOT_TRUE, run_scenario
+
+    log = run_scenario("demo", seed=1)
+    cal = thesis_calibration(log, seed=1)
+    assert cal.epsilon == pytest.approx(
+        LAB_ROBOT_TRUE.wheelbase_m / log.robot.wheelbase_m, rel=0.01
+    )
+    assert abs(cal.gyro_bias_rad_s - math.radians(0.3)) < math.radians(0.2)

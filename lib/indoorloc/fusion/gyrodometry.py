@@ -40,6 +40,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.linalg import solve_discrete_are
 
 from .base import Estimator, register_method
 from .odometry import Calibration, MotionSource, arc_step
@@ -51,6 +52,7 @@ __all__ = [
     "GyrodometrySwitching",
     "ThesisKFParams",
     "ThesisRateFilter",
+    "steady_state_gain",
 ]
 
 
@@ -136,6 +138,18 @@ class ThesisRateFilter:
         self.K[:, rows] = K
         v_l, v_r, yaw = self.x * self._scale
         return 0.5 * (v_l + v_r), yaw
+
+
+def steady_state_gain(wheelbase_eff_m: float, params: ThesisKFParams = ThesisKFParams()):
+    """Gain K and prior covariance P^- the thesis's filter settles to (all three sensors).
+
+    The discrete algebraic Riccati equation of A, H = I, Q and R (scipy's solver): the
+    filter is time-invariant, so after a few cycles its gain no longer depends on the
+    data. Returned in the filter's own units (:class:`ThesisKFParams`).
+    """
+    f = ThesisRateFilter(wheelbase_eff_m, params)
+    P = solve_discrete_are(f.A.T, np.eye(3), f.Q, f.R)
+    return P @ np.linalg.inv(P + f.R), P
 
 
 class _GyroMethod(Estimator):
