@@ -52,7 +52,8 @@ class MatchedConfig:
     """No beacon fixes in this time window (a person under the projector)."""
     kidnap_at_s: float | None = None
     """Teleport the robot here (it is carried away: the encoders see nothing)."""
-    kidnap_to: tuple[float, float, float] = (2.5, 2.5, math.pi)
+    kidnap_to: tuple[float, float, float] = (1.2, -0.3, math.pi)
+    """Inside Northstar's good field (1.24 m from the origin), 1-2 m from the wander."""
     floor_min_m: tuple[float, float] = (-0.5, -0.5)
     floor_max_m: tuple[float, float] = (3.5, 3.5)
     write_variances: bool = False

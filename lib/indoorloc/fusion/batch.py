@@ -106,7 +106,7 @@ class BatchEKF:
         P[:, 2, 1] += q_th * hy
         P[:, 2, 2] += q_th
         P[:, 3, 3] += p.bias_rw_var_rad2_s3 * dt
-        self.P = P
+        self.P = 0.5 * (P + P.transpose(0, 2, 1))
         x[:, 0] += dx
         x[:, 1] += dy
         x[:, 2] = wrap_angle(x[:, 2] + dth)

@@ -521,7 +521,7 @@ class EKF(Estimator):
         P = self.P
         P[:3, :] = 0.0
         P[:, :3] = 0.0
-        P[:3, :3] = R + np.diag([0.0, 0.0, math.pi**2 / 3.0])  # heading sign not trusted
+        P[:3, :3] = R  # the fix becomes the prior; a flipped heading fails later and resets again
         self._set_P(P)
         self._rejects = 0
         self.resets += 1
