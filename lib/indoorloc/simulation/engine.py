@@ -199,16 +199,23 @@ class LabSimulator(ABC):
 
     # ------------------------------------------------------------------ reading
     def latest(self, stream: str) -> dict | None:
-        """Newest reading of a sensor stream (wheels, odometry, gyro, beacon, sonar)."""
-        return self.rig.latest(stream)
+        """Newest reading of a sensor stream (wheels, odometry, gyro, beacon, sonar).
+
+        Only readings whose time stamp has been reached: a Northstar frame stamped with
+        the detector's latency appears that much later.
+        """
+        return self.rig.latest(stream, self.t_s)
 
     def readings(self, stream: str):
         """All readings of a stream so far (a DataFrame, or None)."""
         return self.rig.readings(stream)
 
     def new_messages(self, streams: tuple[str, ...] | None = None) -> list[Message]:
-        """Sensor messages since the previous call, in time order (what estimators eat)."""
-        return self.rig.new_messages(streams)
+        """Sensor messages since the previous call, in time order (what estimators eat).
+
+        Each message is released once the simulated clock reaches its time stamp.
+        """
+        return self.rig.new_messages(streams, self.t_s)
 
     def to_log(self, notes: dict | None = None) -> Log:
         """Everything so far as a :class:`~indoorloc.logs.Log`, with ground truth.

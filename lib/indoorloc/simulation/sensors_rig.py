@@ -28,6 +28,7 @@ so :meth:`SensorRig.to_log` leaves them out and says so in ``meta.toml``.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, field, is_dataclass
 
@@ -182,6 +183,12 @@ def due_steps(k_first: int, k_last: int, rate_hz: float, physics_rate_hz: float)
 
 Columns = dict[str, np.ndarray]
 """A chunk of readings: column name -> 1-D array, all of one length."""
+
+
+TIME_EPS_S = 1e-9
+"""Time stamps this close count as equal (they are sums of float steps)."""
+LATEST_LOOKBACK = 8
+"""Readings inspected by :meth:`SensorRig.latest` (more than any latency holds back)."""
 
 
 class _Channel:
@@ -380,18 +387,29 @@ class SensorRig:
         frame = self._channel(stream).frame()
         return None if frame is None else pd.DataFrame(self._columns(stream, frame))
 
-    def latest(self, stream: str) -> dict | None:
-        """The newest reading of ``stream`` as a dict (None before the first)."""
-        cols = self._channel(stream).tail(1)
+    def latest(self, stream: str, now_s: float = math.inf) -> dict | None:
+        """The newest reading of ``stream`` stamped no later than ``now_s``, as a dict.
+
+        None before the first. A reading stamped in the future (the Northstar's frames
+        carry its latency) is not out yet.
+        """
+        cols = self._channel(stream).tail(LATEST_LOOKBACK)
         if cols is None:
             return None
-        return {k: v[-1].item() for k, v in self._columns(stream, cols).items()}
+        i = int(np.searchsorted(cols["t"], now_s + TIME_EPS_S, side="right")) - 1
+        if i < 0:
+            return None
+        return {k: v[i].item() for k, v in self._columns(stream, cols).items()}
 
-    def new_messages(self, streams: tuple[str, ...] | None = None) -> list[Message]:
-        """Readings made since the previous call, as time-ordered log messages.
+    def new_messages(
+        self, streams: tuple[str, ...] | None = None, now_s: float = math.inf
+    ) -> list[Message]:
+        """Readings stamped up to ``now_s`` not yet returned, as time-ordered messages.
 
         What an online estimator consumes (:meth:`indoorloc.logs.Log.messages` order:
-        ties by the schema's stream order). ``sonar`` messages carry ``range_0..7``.
+        ties by the schema's stream order). Holding back readings stamped after
+        ``now_s`` keeps the concatenation of successive calls in global time order.
+        ``sonar`` messages carry ``range_0..7``.
         """
         order = [s for s in (*STREAMS, "sonar") if streams is None or s in streams]
         out = []
@@ -401,11 +419,13 @@ class SensorRig:
                 continue
             channel = self.channels[src]
             channel.flush()
-            new = channel.tail(channel.n_rows - channel.reported.get(stream, 0))
-            channel.reported[stream] = channel.n_rows
+            done = channel.reported.get(stream, 0)
+            new = channel.tail(channel.n_rows - done)
             if new is None:
                 continue
-            cols = self._columns(stream, new)
+            n_out = int(np.searchsorted(new["t"], now_s + TIME_EPS_S, side="right"))
+            channel.reported[stream] = done + n_out
+            cols = {k: v[:n_out] for k, v in self._columns(stream, new).items()}
             names = list(cols)
             for row in zip(*(cols[k].tolist() for k in names), strict=True):
                 rec = dict(zip(names, row, strict=True))

@@ -195,8 +195,10 @@ class LabWorld:
         return x0 + margin_m <= x_m <= x1 - margin_m and y0 + margin_m <= y_m <= y1 - margin_m
 
 
-SLIPPERY_FRICTION = 0.08
-"""A wet, polished patch: traction barely above what 0.3 m/s^2 needs (0.03 g)."""
+SLIPPERY_FRICTION = 0.02
+"""A wet, polished patch: less traction than the 0.3 m/s^2 ramp needs (0.031 g), so the
+wheels spin whenever the robot speeds up, brakes or turns on it (Coulomb friction has
+no creep: at constant speed a wheel does not slip however smooth the floor)."""
 CARPET_ROLLING_FRICTION_M = 0.004
 CARPET_STIFFNESS_N_M = 4.0e4
 """About 1 mm of sink under a 45 N wheel load (pile carpet)."""
