@@ -81,7 +81,7 @@ def _table_for(speed_rad_s: float) -> AdaptiveParams:
 
 
 def estimate_all(
-    counter,
+    new_counter,
     edge_times_s,
     edge_counts,
     duration_s: float,
@@ -94,12 +94,14 @@ def estimate_all(
 ) -> dict:
     """Every estimator on one record: ``{name: (t_s, speed_rad_s)}``.
 
-    Window methods latch ``counter``; edge methods run at the base period from the
-    edges captured so far. The least-squares fit spans one revolution of edges.
+    Each window method latches its own counter read-out from ``new_counter()`` (the
+    same jitter stream for each, as if each had the rig to itself); edge methods run at
+    the base period from the edges captured so far. The least-squares fit spans one
+    revolution of edges.
     """
-    out = {"classical": classical_speed(counter, duration_s, period_s, rad_per_count)}
+    out = {"classical": classical_speed(new_counter(), duration_s, period_s, rad_per_count)}
     for law in LAWS:
-        t, w, _ = adaptive_speed(law, counter, duration_s, rad_per_count, table1)
+        t, w, _ = adaptive_speed(law, new_counter(), duration_s, rad_per_count, table1)
         out[law] = (t, w)
     tk = np.arange(1, round(duration_s / period_s) + 1) * period_s
     te, ce = edge_times_s, edge_counts
@@ -113,7 +115,7 @@ def estimate_all(
 def _estimate_run(run: RigRun, table1: AdaptiveParams) -> dict:
     enc = run.params.encoder
     return estimate_all(
-        run.counter(),
+        run.counter,
         run.edge_times_s,
         run.edge_counts,
         run.duration_s,
@@ -203,8 +205,11 @@ def _ramp_record(speed_rad_s: float, accel_rad_s2: float, duration_s: float, p: 
     enc = IncrementalEncoder(enc_p, np.random.default_rng(0))
     start = int(enc.counts(theta[:1])[0])
     te, ce = enc.edges(t, theta)
-    counter = DaqCounter(te, ce, start, 0.0, np.random.default_rng(0))
-    return counter, te, ce, enc_p, w_start
+
+    def new_counter():
+        return DaqCounter(te, ce, start, 0.0, np.random.default_rng(0))
+
+    return new_counter, te, ce, enc_p, w_start
 
 
 def _delay(tk, w, w_start, accel_rad_s2, t_from_s) -> float:
@@ -226,9 +231,9 @@ def ramp_delays(
     the mean of ``(true speed - estimate) / acceleration`` at the estimates' times.
     """
     p = params or RigParams()
-    counter, te, ce, enc_p, w_start = _ramp_record(speed_rad_s, accel_rad_s2, duration_s, p)
+    new_counter, te, ce, enc_p, w_start = _ramp_record(speed_rad_s, accel_rad_s2, duration_s, p)
     est = estimate_all(
-        counter,
+        new_counter,
         te,
         ce,
         duration_s,
