@@ -24,7 +24,7 @@ from indoorloc.simulation.scenarios import (
     run_scenario,
 )
 from indoorloc.simulation.sensors_rig import due_steps
-from indoorloc.simulation.urdf import BodyGeometry, pioneer_urdf
+from indoorloc.simulation.urdf import pioneer_urdf
 from indoorloc.simulation.world import thesis_lab, umbmark_hall
 
 QUIET_RIG = RigConfig(gyro=False, northstar=False, sonar=False)
@@ -74,10 +74,9 @@ def test_urdf_built_from_the_true_parameters():
     }
     assert y["left"] - y["right"] == pytest.approx(0.35, abs=1e-9)
     links = {link.get("name"): link for link in root.iter("link")}
-    sink = BodyGeometry().contact_sink_m
     for side, d in (("left", 0.194), ("right", 0.197)):
         sphere = links[f"{side}_wheel"].find("collision/geometry/sphere")
-        assert float(sphere.get("radius")) == pytest.approx(d / 2 + sink, abs=1e-9)
+        assert float(sphere.get("radius")) == pytest.approx(d / 2, abs=1e-9)
     total = sum(float(link.find("inertial/mass").get("value")) for link in links.values())
     assert total == pytest.approx(robot.mass_kg, abs=1e-9)
 

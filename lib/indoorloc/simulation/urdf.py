@@ -49,9 +49,6 @@ class BodyGeometry:
     """Chassis box height (top plate at ~0.237 m)."""
     side_clearance_m: float = 0.012
     """Gap between a tyre and the chassis side."""
-    contact_sink_m: float = 0.0002
-    """How far Bullet lets a loaded wheel sink into the floor; the contact sphere is this
-    much larger than the tyre so the *rolling* radius is the tyre's (checked by a test)."""
 
     def chassis_size_m(self, params: DiffDriveParams) -> tuple[float, float, float]:
         width = params.wheelbase_m - self.wheel_width_m - 2 * self.side_clearance_m
@@ -79,11 +76,13 @@ def _inertial(mass, xyz, ixx, iyy, izz):
     )
 
 
-def _wheel_link(name: str, radius: float, width: float, mass: float, contact_radius: float) -> str:
+def _wheel_link(name: str, radius: float, width: float, mass: float) -> str:
     # URDF cylinders lie along z; roll them by 90 deg so the axis is the joint's y.
     geom = f'<geometry><cylinder radius="{radius:.6g}" length="{width:.6g}"/></geometry>'
     origin = '<origin xyz="0 0 0" rpy="1.5707963267948966 0 0"/>'
-    contact = f'<geometry><sphere radius="{contact_radius:.6g}"/></geometry>'
+    # Bullet lets the loaded sphere sink ~0.3 mm, yet it rolls on its geometric radius
+    # (measured within 0.001 %, checked by a test), so the contact radius is the tyre's.
+    contact = f'<geometry><sphere radius="{radius:.6g}"/></geometry>'
     ixx, iyy, izz = _cylinder_inertia(mass, radius, width)
     return (
         f'<link name="{name}">{_inertial(mass, "0 0 0", ixx, iyy, izz)}'
@@ -127,8 +126,8 @@ def pioneer_urdf(params: DiffDriveParams, body: BodyGeometry | None = None) -> s
         f'<visual>{c_origin}{box}<material name="body"/></visual>',
         f"<collision>{c_origin}{box}</collision>",
         "</link>",
-        _wheel_link("left_wheel", r_l, w, body.wheel_mass_kg, r_l + body.contact_sink_m),
-        _wheel_link("right_wheel", r_r, w, body.wheel_mass_kg, r_r + body.contact_sink_m),
+        _wheel_link("left_wheel", r_l, w, body.wheel_mass_kg),
+        _wheel_link("right_wheel", r_r, w, body.wheel_mass_kg),
         '<link name="caster">',
         _inertial(body.caster_mass_kg, "0 0 0", *ci),
         f'<visual><origin xyz="0 0 0"/>{caster_geom}<material name="metal"/></visual>',
