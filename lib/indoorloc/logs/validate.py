@@ -39,6 +39,11 @@ MAX_HEADING_RAD = 2.0 * math.pi + 1e-6  # headings are wrapped, or at most one t
 MAX_BEARING_RAD = math.pi + 1e-6
 MAX_RATE_RAD_S = 15.0  # no ground robot of this kind turns faster than ~860 deg/s
 ROBOT_LENGTH_LIMITS_M = (0.01, 3.0)
+# A stream lying more than max(10 s, 10 motion spans) from the motion stream's times, or
+# spanning that much longer, is on another clock or in another unit (ms: x1000): drivers
+# start and stop streams seconds apart, never orders of magnitude.
+OVERLAP_SLACK_S = 10.0
+MAX_SPAN_RATIO = 10.0
 
 
 def read_csv_checked(path: Path, stream: Stream) -> tuple[pd.DataFrame | None, list[LogProblem]]:
@@ -46,11 +51,18 @@ def read_csv_checked(path: Path, stream: Stream) -> tuple[pd.DataFrame | None, l
     name = path.name
     problems: list[LogProblem] = []
     try:
-        text = path.read_text(encoding="utf-8")
+        # utf-8-sig: a byte-order mark (spreadsheet exports) is not part of the header
+        text = path.read_text(encoding="utf-8-sig")
     except UnicodeDecodeError as exc:
         return None, [LogProblem(name, None, None, f"not UTF-8 text ({exc.reason})")]
     if not text.strip():
         return None, [LogProblem(name, None, None, "empty file (no header, no data)")]
+    if not text.endswith(("\n", "\r")):
+        # Every writer ends its last row with a line end; a file cut short does not.
+        n_lines = len(text.splitlines())
+        problems.append(
+            LogProblem(name, n_lines, None, "no line end after the last row: truncated file?")
+        )
     rows = list(csv.reader(text.splitlines()))
     header = [h.strip() for h in rows[0]]
     problems += _check_header(name, header, stream)
@@ -134,7 +146,7 @@ def _parse_numeric(name, col, raw: pd.Series, lines, kind: str, required: bool):
             problems.append(
                 LogProblem(name, int(lines[i]), col, f"expected an integer, found {raw.iloc[i]!r}")
             )
-        if not (frac.any() or np.isnan(values).any()):
+        if not frac.any() and np.isfinite(values).all():  # inf cannot be cast to int
             return pd.Series(values.astype(np.int64)), problems
     return pd.Series(values), problems
 
@@ -377,3 +389,44 @@ def check_motion_present(present: set[str]) -> list[LogProblem]:
         files = " or ".join(STREAMS[s].file for s in MOTION_STREAMS)
         return [LogProblem("(log)", None, None, f"no source of motion: need {files}")]
     return []
+
+
+def check_time_overlap(streams: dict[str, pd.DataFrame]) -> list[LogProblem]:
+    """Every timed stream must cover about the same time as the motion stream.
+
+    Catches a stream in another time unit or on another clock where its own numbers
+    look plausible (relative milliseconds of a 2 Hz beacon have no telling step).
+    """
+    motion = next((s for s in MOTION_STREAMS if s in streams and "t" in streams[s]), None)
+    if motion is None:
+        return []
+    tm = streams[motion]["t"].to_numpy(dtype=float)
+    tm = tm[np.isfinite(tm)]
+    if not tm.size:
+        return []
+    a, b = float(tm.min()), float(tm.max())
+    span = b - a
+    margin = max(OVERLAP_SLACK_S, MAX_SPAN_RATIO * span)
+    lo, hi = a - margin, b + margin
+    problems = []
+    for name, frame in streams.items():
+        if name == motion or not STREAMS[name].timed or "t" not in frame:
+            continue
+        t = frame["t"].to_numpy(dtype=float)
+        ok = np.isfinite(t)
+        if not ok.any():
+            continue
+        c, d = float(t[ok].min()), float(t[ok].max())
+        outside = ok & ((t < lo) | (t > hi))
+        if outside.any() or d - c > span + margin:
+            i = int(np.flatnonzero(outside)[0]) if outside.any() else int(np.argmax(t == d))
+            problems.append(
+                LogProblem(
+                    STREAMS[name].file,
+                    i + 2,
+                    "t",
+                    f"times {c:.9g}..{d:.9g} do not match {STREAMS[motion].file}'s "
+                    f"{a:.9g}..{b:.9g} s: another unit (ms, ns) or another clock?",
+                )
+            )
+    return problems
