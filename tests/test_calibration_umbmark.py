@@ -9,9 +9,10 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from indoorloc.calibration import (
+    calibrated_robot,
     centre_of_gravity,
-    corrected_params,
     emax_syst,
+    from_umbmark,
     predicted_return_errors,
     square_return_error,
     umbmark,
@@ -107,7 +108,7 @@ def test_exact_fit_recovers_a_dead_reckoned_robot():
     # left over: the wheel-size mismatch also shifts the centre by ~0.7 mm per spin
     assert r.e_d == pytest.approx(1.005, abs=2e-6)
     assert r.e_b == pytest.approx(1.03, abs=2e-5)
-    after = both_ways(true_robot(1.005, 1.03), corrected_params(PIONEER_3DX, r))
+    after = both_ways(true_robot(1.005, 1.03), calibrated_robot(PIONEER_3DX, from_umbmark(r)))
     assert r.emax_syst_m > 1.0  # a metre before
     assert emax_syst(*after) < 1e-3  # under a millimetre after
 

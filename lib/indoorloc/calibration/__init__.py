@@ -3,8 +3,8 @@
 - :mod:`.umbmark`: Borenstein & Feng's UMBmark (wheel-diameter ratio E_d, wheelbase E_b);
 - :mod:`.epsilon`: the thesis's wheelbase factor epsilon (Eq. 8) from protractor turns;
 - :mod:`.gyro`: gyro bias at rest, Allan deviation, standing time, scale factor;
-- :mod:`.results`: the calibrated odometry and gyro the fusion methods use, and the
-  ``[calibration]`` table of a log's ``meta.toml``.
+- :mod:`.results`: the results as the ``[calibration]`` table of a log's ``meta.toml``
+  that the fusion methods read (:class:`indoorloc.fusion.odometry.Calibration`).
 """
 
 from .epsilon import EpsilonEstimate, epsilon_least_squares, epsilon_trial_and_error
@@ -19,11 +19,10 @@ from .gyro import (
     stand_still_time,
     stationary_mask,
 )
-from .results import Calibration, GyroCalibration, OdometryCalibration
+from .results import Calibration, calibrated_robot, from_epsilon, from_gyro, from_umbmark
 from .umbmark import (
     UmbmarkResult,
     centre_of_gravity,
-    corrected_params,
     emax_syst,
     predicted_return_errors,
     square_return_error,
@@ -36,18 +35,19 @@ __all__ = [
     "BiasEstimate",
     "Calibration",
     "EpsilonEstimate",
-    "GyroCalibration",
-    "OdometryCalibration",
     "ScaleEstimate",
     "UmbmarkResult",
     "allan_deviation",
     "bias_from_stationary",
+    "calibrated_robot",
     "centre_of_gravity",
-    "corrected_params",
     "emax_syst",
     "epsilon_least_squares",
     "epsilon_trial_and_error",
     "fit_allan_noise",
+    "from_epsilon",
+    "from_gyro",
+    "from_umbmark",
     "predicted_return_errors",
     "scale_from_turns",
     "square_return_error",

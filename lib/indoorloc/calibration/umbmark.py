@@ -39,14 +39,11 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.optimize import least_squares
 
-from ..robot import DiffDriveParams
-
 __all__ = [
     "UMBMARK_RUNS_PER_DIRECTION",
     "UMBMARK_SIDE_M",
     "UmbmarkResult",
     "centre_of_gravity",
-    "corrected_params",
     "emax_syst",
     "predicted_return_errors",
     "square_return_error",
@@ -234,17 +231,3 @@ def predicted_return_errors(
     cw = -2.0 * side_m * np.array([alpha + beta, alpha + beta])
     ccw = 2.0 * side_m * np.array([beta - alpha, alpha - beta])
     return cw, ccw
-
-
-def corrected_params(params: DiffDriveParams, result: UmbmarkResult) -> DiffDriveParams:
-    """The robot as odometry should model it after UMBmark.
-
-    Wheel diameters become ``c_L D`` and ``c_R D`` (their mean unchanged: UMBmark cannot
-    see a common scale error) and the wheelbase ``E_b b``.
-    """
-    d_l, d_r = params.left_diameter_m, params.right_diameter_m
-    return params.with_(
-        wheel_diameter_left_m=result.c_left * d_l,
-        wheel_diameter_right_m=result.c_right * d_r,
-        wheelbase_m=result.e_b * params.wheelbase_m,
-    )

@@ -1,0 +1,145 @@
+"""Gyro bias on real robots: still stretches of public logs (thesis Sec. 4.3's method).
+
+The thesis measured its gyro's mean at rest once (about 0.3 deg/s) and found it stable.
+The same can be done on other groups' logs wherever their wheels stand still:
+
+- UCSD ECE276A course robot (``ucsd-20``, ``-21``, ``-23``): encoder counts and a
+  100 Hz IMU; the robot stands still at the start and the end of each run;
+- robot_localization test bags (Moore & Stouch 2014; ``rl-test1``: Clearpath Husky,
+  ``rl-test2``: Jackal): wheel odometry and IMU.
+
+Still means no encoder count (or an odometry speed under :data:`STILL_SPEED_M_S` and
+yaw rate under :data:`STILL_YAW_RATE_RAD_S`) within :data:`MARGIN_S` of a gyro sample.
+The files are read from ``$INDOORLOC_DATA_DIR`` or the project's sibling
+``../shared/datasets`` through the project's importers; without either,
+:func:`data_dir` is None and callers skip this part (the book builds offline).
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from ..logs import Log
+from .gyro import allan_deviation, bias_from_stationary, stationary_mask
+
+__all__ = ["REAL_LOGS", "data_dir", "load_real_log", "real_gyro_bias", "still_stretches"]
+
+MARGIN_S = 0.5
+"""Time kept clear of any motion on both sides of a still stretch (ramps, time offsets)."""
+MIN_STILL_S = 3.0
+"""Shortest stretch used: 3 s at 100 Hz is 300 samples."""
+STILL_SPEED_M_S = 1e-3
+STILL_YAW_RATE_RAD_S = 1e-3
+
+REAL_LOGS = {
+    "ucsd-20": ("ucsd_ece276a_encoders_imu", "ucsd", {"run": 20}),
+    "ucsd-21": ("ucsd_ece276a_encoders_imu", "ucsd", {"run": 21}),
+    "ucsd-23": ("ucsd_ece276a_encoders_imu", "ucsd", {"run": 23}),
+    "rl-test1": ("robot_localization_bags", "rosbag", {"bag": "test1.bag"}),
+    "rl-test2": ("robot_localization_bags", "rosbag", {"bag": "test2.bag"}),
+}
+"""Log name -> (dataset folder, importer, importer options)."""
+
+CITATIONS = {"ucsd": "ucsd276a", "rl": "moore2011rl"}
+
+
+def data_dir() -> Path | None:
+    """Where the datasets are: ``$INDOORLOC_DATA_DIR``, else ``../shared/datasets`` next
+    to the project, else None."""
+    env = os.environ.get("INDOORLOC_DATA_DIR")
+    if env:
+        return Path(env) if Path(env).is_dir() else None
+    sibling = Path(__file__).resolve().parents[3].parent / "shared" / "datasets"
+    return sibling if sibling.is_dir() else None
+
+
+def load_real_log(name: str, root: Path | None = None) -> Log:
+    """One of :data:`REAL_LOGS`, imported from ``root`` (default :func:`data_dir`)."""
+    from ..logs.importers import run_importer
+
+    try:
+        folder, importer, options = REAL_LOGS[name]
+    except KeyError:
+        raise KeyError(f"no real log {name!r}; known: {', '.join(REAL_LOGS)}") from None
+    root = root or data_dir()
+    if root is None:
+        raise FileNotFoundError("no dataset directory: set INDOORLOC_DATA_DIR")
+    return run_importer(importer, root / folder, **options)
+
+
+def _moving(log: Log) -> tuple[np.ndarray, np.ndarray]:
+    if log.wheels is not None and "ticks_left" in log.wheels:
+        w = log.wheels
+        t = w["t"].to_numpy(dtype=float)
+        d = np.abs(np.diff(w["ticks_left"].to_numpy())) + np.abs(
+            np.diff(w["ticks_right"].to_numpy())
+        )
+        # a count in (t_{k-1}, t_k] means the wheels turned in that interval: both ends move
+        moving = np.zeros(t.size, dtype=bool)
+        moving[1:] |= d > 0
+        moving[:-1] |= d > 0
+        return t, moving
+    if log.odometry is not None:
+        o = log.odometry
+        moving = (np.abs(o["v"].to_numpy()) > STILL_SPEED_M_S) | (
+            np.abs(o["omega"].to_numpy()) > STILL_YAW_RATE_RAD_S
+        )
+        return o["t"].to_numpy(dtype=float), moving
+    raise ValueError("log has neither wheels nor odometry to tell rest from motion")
+
+
+def still_stretches(log: Log, min_s: float = MIN_STILL_S, margin_s: float = MARGIN_S):
+    """Index ranges ``(i0, i1)`` of the gyro samples in still stretches of at least ``min_s``."""
+    t_g = log.gyro["t"].to_numpy(dtype=float)
+    t_m, moving = _moving(log)
+    still = stationary_mask(t_g, t_m, moving, margin_s)
+    edges = np.flatnonzero(np.diff(np.concatenate([[0], still.astype(int), [0]])))
+    return [(a, b) for a, b in edges.reshape(-1, 2) if t_g[b - 1] - t_g[a] >= min_s]
+
+
+def real_gyro_bias(root: Path | None = None) -> pd.DataFrame:
+    """Bias, its standard error and the rate noise of every still stretch of every log.
+
+    Columns (deg at the edge, for the table): ``log``, ``start_s`` (from the log's
+    start), ``duration_s``, ``bias_deg_s``, ``std_deg_s`` (white-noise standard error),
+    ``noise_deg_s`` (sample scatter), ``adev_1s_deg_s`` (Allan deviation at 1 s, NaN if
+    the stretch is too short), ``std_adev_deg_s`` (standard error assuming the noise is
+    white from 1 s on: ``adev(1 s) / sqrt(T / 1 s)``; larger than ``std_deg_s`` when
+    the noise is correlated over less than a second), ``rate_hz``. A log without a
+    still stretch gives one row of NaNs, so that it shows in the table.
+    """
+    rows = []
+    for name in REAL_LOGS:
+        log = load_real_log(name, root)
+        g = log.gyro
+        t, w = g["t"].to_numpy(dtype=float), g["omega_z"].to_numpy(dtype=float)
+        t0 = min(float(f["t"].iloc[0]) for f in log.streams.values() if "t" in f)
+        stretches = still_stretches(log)
+        if not stretches:
+            rows.append({"log": name, "start_s": math.nan, "duration_s": 0.0})
+        for a, b in stretches:
+            est = bias_from_stationary(t[a:b], w[a:b])
+            dt = float(np.median(np.diff(t[a:b])))
+            m = round(1.0 / dt)
+            adev = math.nan
+            if 2 * m <= b - a:
+                adev = float(allan_deviation(w[a:b], dt, m=[m])[1][0])
+            rows.append(
+                {
+                    "log": name,
+                    "start_s": t[a] - t0,
+                    "duration_s": est.duration_s,
+                    "bias_deg_s": math.degrees(est.bias_rad_s),
+                    "std_deg_s": math.degrees(est.std_rad_s),
+                    "noise_deg_s": math.degrees(est.noise_std_rad_s),
+                    "adev_1s_deg_s": math.degrees(adev),
+                    "std_adev_deg_s": math.degrees(adev / math.sqrt(est.duration_s)),
+                    "rate_hz": 1.0 / dt,
+                }
+            )
+    return pd.DataFrame(rows)
