@@ -7,7 +7,9 @@ skip cleanly without them; with them they check counts and physics the README st
 from __future__ import annotations
 
 import math
+import os
 import shutil
+from pathlib import Path
 
 import numpy as np
 import pandas as pd
@@ -63,6 +65,50 @@ def test_local_copy_with_a_wrong_sha256_is_refused(tmp_path, monkeypatch):
     with pytest.raises(FileNotFoundError, match=r"Robot3_Odometry\.dat: not found"):
         datasets.fetch_file("mrclam_dataset4_robot3", "Robot3_Odometry.dat")
     assert not datasets.available("mrclam-ds4-robot3")
+
+
+@needs("mrclam-ds4-robot3")
+def test_download_path_joins_the_vicon_halves_to_the_pinned_file(tmp_path, monkeypatch):
+    """Without a local copy the files come through pooch; the two Vicon halves, joined as
+    the README says, must give the pinned Robot3_Groundtruth.dat."""
+    whole = datasets.fetch_file("mrclam_dataset4_robot3", "Robot3_Groundtruth.dat")
+    lines = whole.read_bytes().splitlines(keepends=True)
+    halves = {"training": lines[:40000], "validation": lines[:4] + lines[40000:]}
+    originals = {"Barcodes.dat": datasets.fetch_file("mrclam_dataset4_robot3", "Barcodes.dat")}
+    served = {}
+
+    def retrieve(url, known_hash, path, fname=None):
+        served[url] = known_hash
+        out = Path(path) / (fname or url.rsplit("/", 1)[-1])
+        out.parent.mkdir(parents=True, exist_ok=True)
+        half = next((k for k in halves if k in url), None)
+        if half:  # made-up halves: their pinned hashes are the upstream files'
+            out.write_bytes(b"".join(halves[half]))
+        else:
+            shutil.copy(originals[fname], out)
+        return str(out)
+
+    monkeypatch.setattr(datasets.pooch, "retrieve", retrieve)
+    local = os.environ.pop(datasets.DATA_DIR_ENV, None)
+    try:
+        monkeypatch.setenv(datasets.CACHE_DIR_ENV, str(tmp_path))
+        joined = datasets.fetch_file("mrclam_dataset4_robot3", "Robot3_Groundtruth.dat")
+        assert datasets.sha256(joined) == datasets.sha256(whole)
+        assert joined.parent == tmp_path / "raw" / "mrclam_dataset4_robot3"
+        barcodes = datasets.fetch_file("mrclam_dataset4_robot3", "Barcodes.dat")
+    finally:
+        if local is not None:
+            os.environ[datasets.DATA_DIR_ENV] = local
+    assert barcodes.read_bytes().startswith(b"# UTIAS")
+    assert sorted(served.values()) == sorted(
+        f"sha256:{h}"
+        for h in (
+            "ca79af5f51ae7d3a9fc5a144262f3ba6ce62fb5377cfbde5a9cf010a8363c135",
+            "aa9f75ffd5e124ba966a87f3a25d79e0c5157677c73bf8d769dee204e0a73d40",
+            "23d73abd72dc5ecef506ffe68b6bf7fb01582441e6dcb0f291a6fc9aaafe423b",
+        )
+    )
+    assert all("/9b930174d8fa2085b04fdecde934a411cb1e3ad2/" in u for u in served if "ds0" in u)
 
 
 @needs("mrclam-ds4-robot3")
