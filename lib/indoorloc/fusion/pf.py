@@ -1,0 +1,359 @@
+"""A particle filter for global localization and the kidnapped robot (thesis Sec. 2.1.1).
+
+The thesis names three problems: tracking from a known start (which its methods and
+the EKF solve), *global localization* (no prior at all) and the *kidnapped robot*
+(carried elsewhere without the encoders noticing), "the hardest of the three". A
+Kalman filter holds one Gaussian and cannot represent "anywhere on the floor"; a
+particle filter can. This one is augmented Monte Carlo localization (Thrun, Burgard
+and Fox 2005, Table 8.3):
+
+* particles (x, y, theta) start uniform over the floor when no prior is given;
+* motion: the wheels' travel and the gyro's (bias-corrected) turn, accumulated in
+  plain floats between measurements and applied to all particles at once with noise of
+  the accumulated variance (vectorised numpy: one draw per measurement, not per
+  50 Hz sample);
+* weights: beacon fixes (position and heading, noise from
+  :class:`~indoorloc.fusion.ekf.BeaconNoise`, heading-flip hypotheses as a mixture)
+  and landmark range/bearing, each mixed with a small uniform outlier density so that
+  a spurious reading cannot wipe the particle set out;
+* low-variance resampling at every beacon fix, and otherwise when the effective sample
+  size drops below half;
+* recovery: short- and long-term averages of the measurement likelihood (w_fast,
+  w_slow); when the short one falls below the long one, a fraction
+  max(0, 1 - w_fast / w_slow) of the particles is replaced by fresh ones drawn from the
+  latest beacon fix (sensor resetting) or, without one, uniformly over the floor; every
+  fix also seeds a small share of particles (a mixture proposal), which is what finds
+  the pose from a uniform start, where no prior particle lies near the truth.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..geometry import wrap_angle
+from .base import Estimator, register_method
+from .ekf import BeaconNoise, EKFParams, _landmark_map, sensor_mount
+
+__all__ = ["PFParams", "ParticleFilter", "low_variance_resample"]
+
+
+@dataclass(frozen=True)
+class PFParams:
+    """Every tunable of :class:`ParticleFilter`, with units and reasons."""
+
+    n_particles: int = 2000
+    """Enough to cover a 4 m x 4 m floor at a beacon fix's few-cm spread after resampling."""
+    floor_min_m: tuple[float, float] = (-0.5, -0.5)
+    """Floor the uniform particles are drawn on (thesis lab, Sec. 4.9.3)."""
+    floor_max_m: tuple[float, float] = (3.5, 3.5)
+    uniform_start: bool = True
+    """Ignore the start pose: global localization (thesis Sec. 2.1.1)."""
+    motion: EKFParams = field(default_factory=EKFParams)
+    """Motion noise per metre / second, as the EKF's."""
+    motion_inflation: float = 4.0
+    """Variance factor on the motion noise: keeps the particle cloud from collapsing."""
+    gyro_bias_rad_s: float = math.radians(0.3)
+    """Subtracted from the gyro (the thesis's standstill calibration, Sec. 4.3)."""
+    beacon: BeaconNoise = field(default_factory=BeaconNoise)
+    flip_prob: float = 0.2
+    """Weight of the reflected heading in the beacon's heading mixture (Sec. 4.7.2)."""
+    flip_axis_rad: float = math.pi / 2
+    outlier_prob: float = 0.05
+    """Share of the uniform outlier density in every likelihood."""
+    landmark_range_std_m: float = 0.05
+    landmark_range_rel: float = 0.02
+    landmark_bearing_std_rad: float = math.radians(2.0)
+    alpha_slow: float = 0.01
+    """Long-term likelihood average's rate (Thrun Table 8.3: alpha_slow << alpha_fast)."""
+    alpha_fast: float = 0.2
+    inject_below: float = 0.5
+    """Inject only once the short-term likelihood falls below this share of the long-term
+    one: 1 - w_fast / (inject_below w_slow). Thrun's rule is inject_below = 1; a margin
+    keeps ordinary fluctuations from sprinkling fresh particles at every fix."""
+    fix_mix_frac: float = 0.02
+    """Share of particles drawn from each beacon fix at every resampling (a mixture
+    proposal, Thrun et al. 2005 Sec. 8.3.5; sensor resetting, Lenser and Veloso 2000):
+    a fix pins a pose that the prior particles may all have missed."""
+    max_inject_frac: float = 0.5
+    """Never replace more than this share of particles in one step."""
+    resample_ess_frac: float = 0.5
+    seed: int = 0
+    """Seed of the filter's own generator: same log, same seed, same estimate."""
+
+
+def low_variance_resample(weights: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+    """Indices drawn by the low-variance (systematic) sampler (Thrun et al. Table 4.4)."""
+    n = len(weights)
+    c = np.cumsum(weights)
+    c[-1] = 1.0  # guard against round-off below one
+    u = (rng.random() + np.arange(n)) / n
+    return np.searchsorted(c, u, side="left")
+
+
+@register_method("pf")
+class ParticleFilter(Estimator):
+    """Augmented MCL on (x, y, theta); see the module docstring.
+
+    Parameters
+    ----------
+    params : PFParams
+    landmarks : mapping id -> (x_m, y_m) or DataFrame (landmark_id, x, y)
+    """
+
+    stream_order = ("odometry", "wheels", "gyro", "beacon", "landmark_obs")
+
+    def __init__(self, robot=None, meta=None, params: PFParams | None = None, landmarks=None):
+        super().__init__(robot, meta)
+        self.params = params or PFParams()
+        self.landmarks = _landmark_map(landmarks)
+        self.beacon_mount = sensor_mount(self.meta, "beacon")
+        self.landmark_mount = sensor_mount(self.meta, "landmark_obs")
+
+    def start(self, t_s: float, pose0, cov0=None) -> None:
+        p = self.params
+        self.rng = np.random.default_rng(p.seed)
+        n = p.n_particles
+        if p.uniform_start and cov0 is None:
+            self.particles = self._uniform(n)
+        else:
+            cov = np.diag([0.02**2, 0.02**2, math.radians(1.0) ** 2]) if cov0 is None else cov0
+            self.particles = self.rng.multivariate_normal(np.asarray(pose0, float), cov, n)
+            self.particles[:, 2] = wrap_angle(self.particles[:, 2])
+        self.weights = np.full(n, 1.0 / n)
+        self.t_s = float(t_s)
+        self._t_pred = float(t_s)
+        self._v = self._w_wheels = 0.0
+        self._w_gyro: float | None = None
+        self._t_gyro = -math.inf
+        self._t_wheels: float | None = None
+        self._ticks = None
+        self._stationary = False
+        self._pending = [0.0, 0.0, 0.0]  # body-frame motion since the last flush
+        self._pending_var = [0.0, 0.0, 0.0]  # along, across, heading
+        self.w_slow = self.w_fast = 0.0
+        self.injected = 0
+        self._summary()
+
+    def _uniform(self, n: int) -> np.ndarray:
+        lo, hi = self.params.floor_min_m, self.params.floor_max_m
+        return np.column_stack(
+            [
+                self.rng.uniform(lo[0], hi[0], n),
+                self.rng.uniform(lo[1], hi[1], n),
+                self.rng.uniform(-math.pi, math.pi, n),
+            ]
+        )
+
+    # --- estimate ---------------------------------------------------------------------
+    def _summary(self) -> None:
+        w, x = self.weights, self.particles
+        th = math.atan2(float(w @ np.sin(x[:, 2])), float(w @ np.cos(x[:, 2])))
+        mean = np.array([float(w @ x[:, 0]), float(w @ x[:, 1]), th])
+        e = x - mean
+        e[:, 2] = wrap_angle(e[:, 2])
+        self._mean, self._cov = mean, (e * w[:, None]).T @ e
+
+    @property
+    def pose(self) -> np.ndarray:
+        """Weighted mean of the particles moved by the motion not yet applied to them."""
+        m = self._mean
+        dx, dy, dth = self._pending
+        c, s = math.cos(m[2]), math.sin(m[2])
+        return np.array([m[0] + c * dx - s * dy, m[1] + s * dx + c * dy, wrap_angle(m[2] + dth)])
+
+    @property
+    def cov(self) -> np.ndarray:
+        return self._cov + np.diag(self._pending_var)  # pending noise, roughly axis-aligned
+
+    # --- motion -------------------------------------------------------------------------
+    def on_odometry(self, t_s: float, d: dict):
+        self._v, self._w_wheels = float(d["v"]), float(d["omega"])
+        self._stationary = self._v == 0.0 and self._w_wheels == 0.0
+        self._advance(t_s)
+
+    def on_wheels(self, t_s: float, d: dict):
+        r = self.robot
+        if "ticks_left" in d:
+            tl, tr = float(d["ticks_left"]), float(d["ticks_right"])
+            prev, t_prev = self._ticks, self._t_wheels
+            self._ticks, self._t_wheels = (tl, tr), t_s
+            if prev is None or t_s <= t_prev:
+                return False
+            vl = (tl - prev[0]) * r.metres_per_tick_left / (t_s - t_prev)
+            vr = (tr - prev[1]) * r.metres_per_tick_right / (t_s - t_prev)
+        else:
+            vl, vr = float(d["v_left"]), float(d["v_right"])
+        self._v, self._w_wheels = 0.5 * (vl + vr), (vr - vl) / r.wheelbase_m
+        self._stationary = vl == 0.0 and vr == 0.0
+        self._advance(t_s)
+
+    def on_gyro(self, t_s: float, d: dict):
+        self._advance(t_s)
+        self._w_gyro, self._t_gyro = float(d["omega_z"]), t_s
+
+    def _advance(self, t_s: float) -> None:
+        """Accumulate the held motion since the last call (floats; particles untouched)."""
+        dt = t_s - self._t_pred
+        if dt <= 0.0:
+            return
+        self._t_pred = t_s
+        p, q = self.params, self.params.motion
+        dP = self._v * dt
+        if self._stationary:
+            dth, q_th = 0.0, 0.0
+        elif self._w_gyro is not None and t_s - self._t_gyro <= q.gyro_timeout_s:
+            dth = (self._w_gyro - p.gyro_bias_rad_s) * dt
+            q_th = q.gyro_rate_var_rad2_s * dt
+        else:
+            dth = self._w_wheels * dt
+            q_th = q.wheel_heading_var_rad2_per_m * abs(dP) + (
+                q.wheel_heading_var_rad2_per_rad * abs(dth)
+            )
+        px, py, pth = self._pending
+        m = pth + 0.5 * dth
+        self._pending = [px + dP * math.cos(m), py + dP * math.sin(m), pth + dth]
+        k = p.motion_inflation
+        va, vl, vt = self._pending_var
+        self._pending_var = [
+            va + k * q.travel_var_m2_per_m * abs(dP),
+            vl + k * q.lateral_var_m2_per_m * abs(dP),
+            vt + k * q_th,
+        ]
+
+    def _flush(self) -> None:
+        """Apply the accumulated motion to every particle, with its noise."""
+        dx, dy, dth = self._pending
+        va, vl, vt = self._pending_var
+        if dx == dy == dth == va == vl == vt == 0.0:
+            return
+        n = len(self.particles)
+        g = self.rng.normal(size=(n, 3)) * np.sqrt([va, vl, vt])
+        bx, by, bth = dx + g[:, 0], dy + g[:, 1], dth + g[:, 2]
+        x = self.particles
+        c, s = np.cos(x[:, 2]), np.sin(x[:, 2])
+        x[:, 0] += c * bx - s * by
+        x[:, 1] += s * bx + c * by
+        x[:, 2] = wrap_angle(x[:, 2] + bth)
+        self._pending = [0.0, 0.0, 0.0]
+        self._pending_var = [0.0, 0.0, 0.0]
+
+    # --- measurements --------------------------------------------------------------------
+    def _sensor(self, mount):
+        mx, my, mt = mount
+        x = self.particles
+        c, s = np.cos(x[:, 2]), np.sin(x[:, 2])
+        return x[:, 0] + c * mx - s * my, x[:, 1] + s * mx + c * my, x[:, 2] + mt
+
+    def on_beacon(self, t_s: float, d: dict):
+        self._advance(t_s)
+        self._flush()
+        p = self.params
+        zx, zy, zt = float(d["x"]), float(d["y"]), float(d["theta"])
+        sx, sy, st = self._sensor(self.beacon_mount)
+        if "var_x" in d:
+            vxy = np.full(len(sx), 0.5 * (float(d["var_x"]) + float(d["var_y"])))
+            vth = np.full(len(sx), float(d["var_theta"]))
+        else:
+            o = p.beacon.origin_xy_m
+            e = np.maximum(0.0, np.hypot(sx - o[0], sy - o[1]) - p.beacon.knee_m) ** 2
+            vxy = (p.beacon.xy_std_m + p.beacon.xy_growth_m_per_m2 * e) ** 2
+            vth = (p.beacon.theta_std_rad + p.beacon.theta_growth_rad_per_m2 * e) ** 2
+        lik_xy = np.exp(-0.5 * ((zx - sx) ** 2 + (zy - sy) ** 2) / vxy) / (2 * math.pi * vxy)
+        norm_th = 1.0 / np.sqrt(2 * math.pi * vth)
+        r0 = wrap_angle(zt - st)
+        r1 = wrap_angle(2.0 * p.flip_axis_rad - zt - st)
+        lik_th = norm_th * (
+            (1 - p.flip_prob) * np.exp(-0.5 * r0**2 / vth)
+            + p.flip_prob * np.exp(-0.5 * r1**2 / vth)
+        )
+        area = np.prod(np.subtract(p.floor_max_m, p.floor_min_m))
+        lik = (1 - p.outlier_prob) * lik_xy * lik_th + p.outlier_prob / (area * 2 * math.pi)
+        self._weigh(
+            lik, fix=("beacon", zx, zy, zt, float(np.sqrt(vxy.min())), float(np.sqrt(vth.min())))
+        )
+
+    def on_landmark_obs(self, t_s: float, d: dict):
+        lm = self.landmarks.get(int(d["landmark_id"]))
+        if lm is None:
+            return False
+        self._advance(t_s)
+        self._flush()
+        p = self.params
+        sx, sy, st = self._sensor(self.landmark_mount)
+        dx, dy = lm[0] - sx, lm[1] - sy
+        r = np.hypot(dx, dy)
+        zr, zb = float(d["range"]), float(d["bearing"])
+        sr = max(p.landmark_range_std_m, p.landmark_range_rel * zr)
+        sb = p.landmark_bearing_std_rad
+        eb = wrap_angle(zb - (np.arctan2(dy, dx) - st))
+        lik = np.exp(-0.5 * ((zr - r) / sr) ** 2 - 0.5 * (eb / sb) ** 2) / (2 * math.pi * sr * sb)
+        # outlier density: any range up to the floor's diagonal, any bearing
+        diag = math.hypot(*np.subtract(p.floor_max_m, p.floor_min_m))
+        self._weigh(
+            (1 - p.outlier_prob) * lik + p.outlier_prob / (diag * 2 * math.pi),
+            fix=("landmark", lm[0], lm[1], zr, zb, sr, sb),
+        )
+
+    def _weigh(self, lik: np.ndarray, fix) -> None:
+        p = self.params
+        w = self.weights * lik
+        w_avg = float(w.sum())  # sum_i w_i p(z | x_i): the measurement's likelihood
+        if self.w_slow == 0.0:
+            self.w_slow = self.w_fast = w_avg
+        else:
+            self.w_slow += p.alpha_slow * (w_avg - self.w_slow)
+            self.w_fast += p.alpha_fast * (w_avg - self.w_fast)
+        self.weights = w / w_avg if w_avg > 0 else np.full(len(w), 1.0 / len(w))
+        ratio = self.w_fast / (p.inject_below * self.w_slow)
+        inject = min(p.max_inject_frac, max(0.0, 1.0 - ratio))
+        ess = 1.0 / float(self.weights @ self.weights)
+        beacon = fix is not None and fix[0] == "beacon"
+        if ess < p.resample_ess_frac * len(w) or inject > 0.0 or beacon:
+            self._resample(inject, fix)
+        self._summary()
+
+    def _resample(self, inject: float, fix) -> None:
+        n = len(self.particles)
+        idx = low_variance_resample(self.weights, self.rng)
+        new = self.particles[idx]
+        beacon = fix is not None and fix[0] == "beacon"
+        frac = max(inject, self.params.fix_mix_frac) if beacon else inject
+        frac = min(frac, self.params.max_inject_frac)
+        k = int(self.rng.binomial(n, frac)) if frac > 0.0 else 0
+        if k:
+            new[self.rng.choice(n, k, replace=False)] = self._fresh(k, fix)
+            self.injected += k
+        self.particles = new
+        self.weights = np.full(n, 1.0 / n)
+
+    def _fresh(self, k: int, fix) -> np.ndarray:
+        """New particles that explain the latest reading (or uniform, without one).
+
+        A beacon fix gives the pose (either heading hypothesis). A landmark's range and
+        bearing leave one degree of freedom: the sensor anywhere on the circle of that
+        radius around the landmark, facing so that the landmark sits at that bearing.
+        """
+        if fix is None:
+            return self._uniform(k)
+        if fix[0] == "landmark":
+            _, lx, ly, zr, zb, sr, sb = fix
+            phi = self.rng.uniform(-math.pi, math.pi, k)
+            r = zr + self.rng.normal(0.0, sr, k)
+            sx, sy = lx - r * np.cos(phi), ly - r * np.sin(phi)
+            st = phi - zb + self.rng.normal(0.0, sb, k)
+            mx, my, mt = self.landmark_mount
+            th = st - mt
+            c, s = np.cos(th), np.sin(th)
+            return np.column_stack([sx - (c * mx - s * my), sy - (s * mx + c * my), wrap_angle(th)])
+        _, zx, zy, zt, sxy, sth = fix
+        mx, my, mt = self.beacon_mount
+        th = zt - mt + self.rng.normal(0.0, sth, k)
+        flip = self.rng.random(k) < self.params.flip_prob
+        th[flip] = 2.0 * self.params.flip_axis_rad - zt - mt + self.rng.normal(0.0, sth, flip.sum())
+        c, s = np.cos(th), np.sin(th)
+        x = zx - (c * mx - s * my) + self.rng.normal(0.0, sxy, k)
+        y = zy - (s * mx + c * my) + self.rng.normal(0.0, sxy, k)
+        return np.column_stack([x, y, wrap_angle(th)])
