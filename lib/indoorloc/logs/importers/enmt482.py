@@ -12,7 +12,8 @@ What the importer makes of it:
     each pair, so that "exact" integration rebuilds the path; a measurement,
     unlike the commands, which run about 0.3 s ahead and overstate omega by about 28 %;
     they are kept as the extra columns ``v_command`` and ``omega_command``). The motion
-    over ``[t_k, t_k+1]`` is stamped ``t_k``: a velocity holds until the next message.
+    over ``(t_k-1, t_k]`` is stamped ``t_k``, the interval a dead reckoner applies a
+    message to (:class:`indoorloc.fusion.odometry.MotionSource`).
 ``beacon.csv``
     one absolute fix per marker sighting, the camera pose in the map frame,
     ``marker_in_map (+) inverse(marker_in_camera)``: the real stand-in for a Northstar fix.
@@ -107,11 +108,11 @@ def import_enmt482(src: Path) -> Log:
     )
     odometry = pd.DataFrame(
         {
-            "t": t[:-1],
+            "t": t[1:],
             "v": arc_m / dt,
             "omega": step[:, 2] / dt,
-            "v_command": rows["velocity_command"].to_numpy()[:-1],
-            "omega_command": rows["rotation_command"].to_numpy()[:-1],
+            "v_command": rows["velocity_command"].to_numpy()[1:],
+            "omega_command": rows["rotation_command"].to_numpy()[1:],
         }
     )
 
@@ -163,7 +164,7 @@ def import_enmt482(src: Path) -> Log:
     )
     notes = [
         "odometry.csv: v, omega from successive on-board odometry poses (encoders + gyro), "
-        "stamped at the start of each interval; the commands are kept as v_command, "
+        "stamped at the end of each interval; the commands are kept as v_command, "
         "omega_command (they lead by about 0.3 s and overstate omega by about 28 %)",
         "beacon.csv: camera pose in the map from each marker sighting, "
         "marker_in_map (+) inverse(marker_in_camera); variances from the marker map "
