@@ -219,7 +219,8 @@ class GoToPose:
         Gains and stopping rule; the robot whose limits apply.
 
     The reverse/forward branch is latched at the first call of :meth:`command`. Within
-    tolerance of the goal the command is zero and :attr:`done` is true; the law takes
+    ``goal_tolerance_m`` of the goal's position the robot only turns on the spot to the
+    goal heading; within both tolerances the command is zero and :attr:`done` is true; the law takes
     over again if the robot, still braking, leaves the tolerance. A leg is over when
     the controller is done *and* the robot is at rest (the caller knows its speeds).
     """
@@ -247,7 +248,15 @@ class GoToPose:
         self.done = self.reached(pose)
         if self.done:
             return 0.0, 0.0
-        errs = branch_errors(*polar_errors(pose, self.goal), self.reverse)
+        rho, gamma, delta = polar_errors(pose, self.goal)
+        if rho < self.params.goal_tolerance_m:
+            # In position: the bearing of a goal a few millimetres away is noise (a pose
+            # estimate jitters by that much), so take the rho = 0 convention of
+            # polar_errors: v = 0, turn on the spot with omega = (k1 + k2) gamma.
+            # (The same in either branch: turning both headings by pi keeps their difference.)
+            errs = (0.0, -heading_error(pose, self.goal), 0.0)
+        else:
+            errs = branch_errors(rho, gamma, delta, self.reverse)
         v, omega = aicardi_law(*errs, self.params)
         if self.reverse:
             v = -v

@@ -106,7 +106,7 @@ class Mission:
 
 
 class MissionRunner:
-    """Sequencing of a mission: drive, come to rest, dwell, next; safe mode may take over.
+    """Sequencing of a mission: drive, brake to rest, dwell, next; safe mode may take over.
 
     :meth:`command` is called once per control period with the pose *estimate* and the
     newest sonar ranges, and returns the (v_m_s, omega_rad_s) to send, after the
@@ -147,6 +147,11 @@ class MissionRunner:
             else:
                 self._controller = self._leg(self.index)
                 self.phase = "drive"
+        if self.phase == "brake" and self.limiter.v_m_s == 0.0 == self.limiter.omega_rad_s:
+            wp = self.mission.waypoints[self.index]
+            self.arrivals.append((t_s, self.index, np.asarray(pose, float).copy()))
+            self.phase = "dwell"
+            self._dwell_until_s = t_s + wp.dwell_s
         if self.phase == "drive":
             override = self.safe_mode.step(t_s, pose, ranges_m) if self.safe_mode else None
             if override is not None:
@@ -156,13 +161,11 @@ class MissionRunner:
                 if self._overridden:  # back from safe mode: choose the branch afresh
                     self._controller.reverse = None
                     self._overridden = False
-                at_rest = self.limiter.v_m_s == 0.0 and self.limiter.omega_rad_s == 0.0
                 target = self._controller.command(pose)
-                if self._controller.done and at_rest:
-                    wp = self.mission.waypoints[self.index]
-                    self.arrivals.append((t_s, self.index, np.asarray(pose, float).copy()))
-                    self.phase = "dwell"
-                    self._dwell_until_s = t_s + wp.dwell_s
+                if self._controller.done:
+                    # Latched: a pose estimate that jumps (a beacon fix) after the goal
+                    # was reached must not send the robot chasing it.
+                    self.phase = "brake"
         return self.limiter.apply(*target, dt_s)
 
 
