@@ -93,6 +93,7 @@ class LabSimulator(ABC):
         self.dt_s = 1.0 / self.physics_rate_hz
         self._k = 0  # physics steps taken
         self._wheel_rate = np.zeros(2)  # current wheel-rate targets (rad/s), after ramping
+        self.need: np.ndarray | None = None  # steps of the current batch a sensor samples
         self.commands: list[tuple[float, float, float]] = []
         self._setup()
         seq = np.random.SeedSequence(self.seed)
@@ -114,7 +115,11 @@ class LabSimulator(ABC):
 
     @abstractmethod
     def _advance(self, wheel_rate_targets: np.ndarray) -> np.ndarray:
-        """Take one physics step per row of targets (N, 2) in rad/s; truth rows (N, 6)."""
+        """Take one physics step per row of targets (N, 2) in rad/s; truth rows (N, 6).
+
+        ``self.need`` (N,) marks the steps some sensor samples; an engine may leave the
+        other rows NaN, except the last (the pose after the batch).
+        """
 
     @abstractmethod
     def _ray_cast(self, origins, directions, max_range_m):
@@ -152,8 +157,9 @@ class LabSimulator(ABC):
         for i, (a, b) in enumerate(zip(vl, vr, strict=True)):
             self.commands.append((t0 + i / self.control_rate_hz, float(a), float(b)))
         targets = self._ramp(np.column_stack([vl, vr]))
-        truth = self._advance(targets)
         k = np.arange(self._k + 1, self._k + 1 + len(targets))
+        self.need = self.rig.needed(k)
+        truth = self._advance(targets)
         self._k = int(k[-1])
         self._pose = truth[-1, :3].copy()
         self.rig.record(k, truth)

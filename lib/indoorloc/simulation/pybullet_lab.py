@@ -288,12 +288,21 @@ class PyBulletLab(LabSimulator):
         return s[:3].copy(), s
 
     def _advance(self, wheel_rate_targets: np.ndarray) -> np.ndarray:
+        # The state is read only at the steps a sensor samples (``self.need``) and at
+        # the last one: reading it costs a sixth of a step. Other rows stay NaN.
         p, cid = self._p, self._cid
-        out = np.empty((len(wheel_rate_targets), 6))
-        for i, rates in enumerate(wheel_rate_targets):
-            self._set_wheel_rates(rates)
+        n = len(wheel_rate_targets)
+        need = self.need if self.need is not None else np.ones(n, dtype=bool)
+        need[-1] = True
+        out = np.full((n, 6), np.nan)
+        last = None
+        for i, rates in enumerate(wheel_rate_targets.tolist()):
+            if rates != last:  # the motors keep their target until told otherwise
+                self._set_wheel_rates(rates)
+                last = rates
             p.stepSimulation(physicsClientId=cid)
-            out[i] = self._state()
+            if need[i]:
+                out[i] = self._state()
         return out
 
     def _ray_cast(self, origins, directions, max_range_m):

@@ -165,6 +165,22 @@ def _toml_value(v):
     return None
 
 
+def _edges_can_be_lost(encoder, robot: DiffDriveParams) -> bool:
+    """Whether the robot can turn its encoders faster than they count.
+
+    Only then are time stamps worth passing to the encoder model: with them it follows
+    every single edge (~12 000 per wheel per second at 0.2 m/s on a P3-DX), without them
+    it counts from the position, which is the same count when no edge is lost. The
+    P3-DX at its 1.2 m/s top speed makes ~73 000 edges/s, below a 100 kHz encoder.
+    """
+    params = getattr(encoder, "params", None)
+    if params is None or not hasattr(params, "max_count_rate_hz"):
+        return False
+    wheel_rev_s = robot.max_speed_m_s / (math.pi * robot.wheel_diameter_m)
+    edges_per_s = wheel_rev_s * robot.gear_ratio * params.counts_per_rev
+    return edges_per_s > params.max_count_rate_hz
+
+
 def due_steps(k_first: int, k_last: int, rate_hz: float, physics_rate_hz: float) -> np.ndarray:
     """Physics steps in ``k_first..k_last`` at which a sensor of ``rate_hz`` samples.
 
@@ -281,6 +297,7 @@ class SensorRig:
         self.physics_rate_hz = float(physics_rate_hz)
         self.ray_cast = ray_cast
         self._last_ticks: tuple[float, int, int] | None = None
+        self._encoder_edges_can_be_lost = _edges_can_be_lost(models.encoder_left, robot_nominal)
         self.rates_hz: dict[str, float] = {
             "ground_truth": config.ground_truth_rate_hz,
             "wheels": config.wheels_rate_hz,
@@ -308,6 +325,14 @@ class SensorRig:
                 )
 
     # ------------------------------------------------------------------ recording
+    def needed(self, k: np.ndarray) -> np.ndarray:
+        """Mask over consecutive physics steps ``k``: where any sensor samples."""
+        mask = np.zeros(len(k), dtype=bool)
+        k0, k1 = int(k[0]), int(k[-1])
+        for name in self.channels:
+            mask[due_steps(k0, k1, self.rates_hz[name], self.physics_rate_hz) - k0] = True
+        return mask
+
     def record(self, k: np.ndarray, truth: np.ndarray) -> None:
         """Take the samples due among physics steps ``k`` (consecutive).
 
@@ -331,8 +356,9 @@ class SensorRig:
     def _measure_wheels(self, b) -> Columns:
         s = b["truth"]
         t = b["t"]
-        tl = np.asarray(self.models.encoder_left.measure(s[:, 4], t), dtype=np.int64)
-        tr = np.asarray(self.models.encoder_right.measure(s[:, 5], t), dtype=np.int64)
+        t_enc = t if self._encoder_edges_can_be_lost else None
+        tl = np.asarray(self.models.encoder_left.measure(s[:, 4], t_enc), dtype=np.int64)
+        tr = np.asarray(self.models.encoder_right.measure(s[:, 5], t_enc), dtype=np.int64)
         # Odometry as the robot's firmware reports it: tick differences turned into
         # speeds with the NOMINAL wheel size and wheelbase (Eq. 1, 2, 5, 7).
         prev = self._last_ticks or (t[0], tl[0], tr[0])
