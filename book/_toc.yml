@@ -4,6 +4,8 @@ parts:
   - caption: The thesis, rebuilt
     chapters:
       - file: notebooks/odometry
+      - file: notebooks/speed_estimation
+      - file: notebooks/calibration
   - caption: Appendices
     chapters:
       - file: book/log_format
