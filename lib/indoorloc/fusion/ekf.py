@@ -57,6 +57,7 @@ __all__ = [
     "calibrate_mount_yaw",
     "landmark_model",
     "nees",
+    "process_noise",
     "sensor_mount",
     "unicycle_step",
 ]
@@ -235,6 +236,20 @@ def unicycle_step(x, dt: float, dP: float, w: float, gyro: bool, scale_tau_s=Non
         F[4, 4] = phi
         x_new[4] = phi * s
     return x_new, F, g_th
+
+
+def process_noise(p: EKFParams, x, x_new, dt: float, dP: float, q_th: float, g_th) -> np.ndarray:
+    """Q of one prediction step (n, n): along/cross-track travel noise rotated by the
+    mid-point heading, heading noise through ``g_th``, the bias random walk."""
+    m = x[2] + 0.5 * _wrap(x_new[2] - x[2])
+    c, s = math.cos(m), math.sin(m)
+    G = np.zeros((len(x), 2))
+    G[:2, 0] = (c, s)
+    G[:2, 1] = (-s, c)
+    Q = G @ np.diag([p.travel_var_m2_per_m * abs(dP), p.lateral_var_m2_per_m * abs(dP)]) @ G.T
+    Q += q_th * np.outer(g_th, g_th)
+    Q[3, 3] += p.bias_rw_var_rad2_s3 * dt
+    return Q
 
 
 def _chi2_gates(prob: float) -> dict[int, float]:
@@ -657,15 +672,7 @@ class FilterpyEKF(EKF):
     def _predict(self, dt: float, dP: float, w: float, gyro: bool, q_th: float) -> None:
         tau = self.scale.time_constant_s if self.scale else None
         x_new, F, g_th = unicycle_step(self.kf.x, dt, dP, w, gyro, tau)
-        m = self.kf.x[2] + 0.5 * angle_diff(x_new[2], self.kf.x[2])
-        c, sn = math.cos(m), math.sin(m)
-        G = np.zeros((self.n_state, 2))
-        G[:2, 0] = (c, sn)
-        G[:2, 1] = (-sn, c)
-        p = self.params
-        Q = G @ np.diag([p.travel_var_m2_per_m * abs(dP), p.lateral_var_m2_per_m * abs(dP)]) @ G.T
-        Q += q_th * np.outer(g_th, g_th)
-        Q[3, 3] += p.bias_rw_var_rad2_s3 * dt
+        Q = process_noise(self.params, self.kf.x, x_new, dt, dP, q_th, g_th)
         if self.scale:
             phi = F[4, 4]
             Q[4, 4] += self.scale.std**2 * (1.0 - phi * phi)

@@ -1,0 +1,189 @@
+"""The EKF's model through filterpy's unscented Kalman filter.
+
+Same state (x, y, theta, gyro bias), inputs, noise, gating and flip handling as
+:class:`~indoorloc.fusion.ekf.EKF`; the difference is how the non-linear motion and
+measurement models carry the uncertainty: sigma points (van der Merwe's scaled set)
+instead of Jacobians. Angles need care in three places, which is what filterpy's hooks
+are for: the mean of sigma points (a circular mean for theta), residuals (wrapped),
+and the state update (wrapped). filterpy's UKF updates with ``P - K S K^T``, not the
+Joseph form; P is symmetrised after every step.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from filterpy.kalman import MerweScaledSigmaPoints, UnscentedKalmanFilter
+from filterpy.kalman import unscented_transform as ut
+
+from ..geometry import wrap_angle
+from .base import register_method
+from .ekf import EKF, EKFParams, _wrap, process_noise, unicycle_step
+
+__all__ = ["UKF"]
+
+
+def _state_mean(sigmas, Wm):
+    x = Wm @ sigmas
+    x[2] = math.atan2(Wm @ np.sin(sigmas[:, 2]), Wm @ np.cos(sigmas[:, 2]))
+    return x
+
+
+def _state_residual(a, b):
+    d = np.subtract(a, b)
+    d[2] = _wrap(d[2])
+    return d
+
+
+def _state_add(x, dx):
+    out = np.add(x, dx)
+    out[2] = _wrap(out[2])
+    return out
+
+
+@register_method("ukf")
+class UKF(EKF):
+    """Unscented Kalman filter on the EKF's model (``filterpy.kalman.UnscentedKalmanFilter``).
+
+    Parameters
+    ----------
+    alpha, beta, kappa : float
+        Sigma-point spread (van der Merwe 2004): alpha = 0.1 keeps the points within
+        a few sigma of the mean for a 4-state, beta = 2 is optimal for Gaussians.
+    """
+
+    def __init__(
+        self,
+        robot=None,
+        meta=None,
+        params: EKFParams | None = None,
+        landmarks=None,
+        alpha: float = 0.1,
+        beta: float = 2.0,
+        kappa: float = 0.0,
+    ):
+        points = MerweScaledSigmaPoints(4, alpha, beta, kappa, subtract=_state_residual)
+        self.kf = UnscentedKalmanFilter(
+            dim_x=4,
+            dim_z=3,
+            dt=0.0,
+            hx=None,
+            fx=None,
+            points=points,
+            x_mean_fn=_state_mean,
+            residual_x=_state_residual,
+            state_add=_state_add,
+        )
+        super().__init__(robot, meta, params, landmarks)
+
+    @property
+    def _x(self):
+        return [float(v) for v in self.kf.x]
+
+    @_x.setter
+    def _x(self, value):
+        self.kf.x = np.asarray(value, dtype=float)
+
+    @property
+    def P(self) -> np.ndarray:
+        return self.kf.P.copy()
+
+    def _set_P(self, P: np.ndarray) -> None:
+        self.kf.P = 0.5 * (P + P.T)
+
+    # --- prediction -----------------------------------------------------------------------
+    def _predict(self, dt: float, dP: float, w: float, gyro: bool, q_th: float) -> None:
+        x = self.kf.x
+        x_new, _, g_th = unicycle_step(x, dt, dP, w, gyro)
+        self.kf.Q = process_noise(self.params, x, x_new, dt, dP, q_th, g_th)
+        self.kf.predict(dt=dt, fx=lambda s, _dt: unicycle_step(s, dt, dP, w, gyro)[0])
+        self.kf.P = 0.5 * (self.kf.P + self.kf.P.T)
+
+    # --- updates --------------------------------------------------------------------------
+    def _ukf_update(self, t_s: float, stream: str, z, R, hx, angle_idx) -> bool:
+        """Gated unscented update of measurement ``z`` with model ``hx``."""
+        kf = self.kf
+        # fresh sigma points: several updates may share one prediction
+        kf.sigmas_f = kf.points_fn.sigma_points(kf.x, kf.P)
+
+        def residual(a, b):
+            d = np.subtract(a, b)
+            for i in angle_idx:
+                d[i] = _wrap(d[i])
+            return d
+
+        def mean(sigmas, Wm):
+            m = Wm @ sigmas
+            for i in angle_idx:
+                m[i] = math.atan2(Wm @ np.sin(sigmas[:, i]), Wm @ np.cos(sigmas[:, i]))
+            return m
+
+        sig_h = np.atleast_2d([hx(s) for s in kf.sigmas_f])
+        zp, S = ut(sig_h, kf.Wm, kf.Wc, R, mean, residual)
+        y = residual(z, zp)
+        nis = float(y @ np.linalg.solve(S, y))
+        ok = nis <= self._gates[len(z)]
+        self.nis_log.append((t_s, stream, nis, len(z), ok))
+        if not ok:
+            return False
+        kf.z_mean, kf.residual_z = mean, residual
+        kf.update(np.asarray(z, dtype=float), R=R, hx=hx)
+        kf.P = 0.5 * (kf.P + kf.P.T)
+        return True
+
+    def _zero_rate_update(self, t_s: float, w_rad_s: float) -> None:
+        R = np.array([[self.params.gyro_sample_std_rad_s**2]])
+        self._ukf_update(t_s, "gyro", np.array([w_rad_s]), R, lambda s: s[3:4], ())
+
+    def on_beacon(self, t_s: float, d: dict):
+        self._advance(t_s)
+        p = self.params
+        mx, my, mt = self.beacon_mount
+
+        def hx(s):
+            c, sn = math.cos(s[2]), math.sin(s[2])
+            return np.array([s[0] + c * mx - sn * my, s[1] + sn * mx + c * my, _wrap(s[2] + mt)])
+
+        px, py, pth = hx(self.kf.x)
+        if "var_x" in d:
+            R = np.diag([float(d["var_x"]), float(d["var_y"]), float(d["var_theta"])])
+        else:
+            sxy, sth = p.beacon.std(px, py)
+            R = np.diag([sxy * sxy, sxy * sxy, sth * sth])
+        zx, zy = float(d["x"]), float(d["y"])
+        r_th, ambiguous = self._heading_residual(float(d["theta"]), pth, R[2, 2])
+        if ambiguous or not p.use_beacon_heading:
+            ok = self._ukf_update(
+                t_s, "beacon", np.array([zx, zy]), R[:2, :2], lambda s: hx(s)[:2], ()
+            )
+        else:
+            z = np.array([zx, zy, _wrap(pth + r_th)])  # the chosen heading hypothesis
+            ok = self._ukf_update(t_s, "beacon", z, R, hx, (2,))
+        if ok:
+            self._rejects = 0
+            return True
+        self._rejects += 1
+        if self._rejects >= p.reacquire_after:
+            self._reset_to_fix(zx, zy, float(d["theta"]), R)
+        return False
+
+    def on_landmark_obs(self, t_s: float, d: dict):
+        lm = self.landmarks.get(int(d["landmark_id"]))
+        if lm is None:
+            return super().on_landmark_obs(t_s, d)  # warns
+        self._advance(t_s)
+        p = self.params
+        mx, my, mt = self.landmark_mount
+
+        def hx(s):
+            c, sn = math.cos(s[2]), math.sin(s[2])
+            dx = lm[0] - (s[0] + c * mx - sn * my)
+            dy = lm[1] - (s[1] + sn * mx + c * my)
+            return np.array([math.hypot(dx, dy), _wrap(math.atan2(dy, dx) - s[2] - mt)])
+
+        zr = float(d["range"])
+        sr = max(p.landmark_range_std_m, p.landmark_range_rel * zr)
+        R = np.diag([sr * sr, p.landmark_bearing_std_rad**2])
+        z = np.array([zr, wrap_angle(float(d["bearing"]))])
+        return self._ukf_update(t_s, "landmark_obs", z, R, hx, (1,))
