@@ -436,3 +436,24 @@ def test_cli_imports_the_real_mrclam(tmp_path, capsys):
     shutil.copytree(src, tmp_path / "src")
     assert main(["import", "mrclam", str(tmp_path / "src"), "--out", str(tmp_path / "m")]) == 0
     assert "landmark_obs 6443, landmarks 15" in capsys.readouterr().out
+
+
+# --------------------------------------------------------------------------- experiment
+
+
+@needs("mrclam-ds4-robot3")
+def test_real_logs_summary_dead_reckoning_on_mrclam(tmp_path, monkeypatch):
+    from indoorloc import experiments
+
+    monkeypatch.setenv(datasets.CACHE_DIR_ENV, str(tmp_path))
+    result = experiments.run("real-logs-summary", quick=True)
+    summary = result["logs"]["mrclam-ds4-robot3"]
+    assert summary["rows"]["landmarks"] == 15
+    assert summary["sightings_of_robots_removed"] == 1277
+    assert summary["citation"] == "leung2011mrclam"
+    dr = result["dead_reckoning"]["mrclam-ds4-robot3"]
+    # The issue quotes about 4.7 m for dead reckoning on this log; the raw Vicon path is
+    # 79.7 m (README: jitter included).
+    assert 4.5 < dr["ate_rmse_m"] < 5.0
+    assert abs(dr["distance_m"] - 79.7) < 0.1
+    assert dr["nees_mean"] is None  # plain odometry keeps no covariance

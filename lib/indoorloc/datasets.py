@@ -342,7 +342,9 @@ def imported_log(log_name: str) -> Path:
     tmp = out.with_name(out.name + ".partial")
     shutil.rmtree(tmp, ignore_errors=True)
     log = run_importer(recipe.importer, src, **dict(recipe.options))
-    log.meta.setdefault("source", {})["dataset"] = recipe.dataset
+    source = log.meta.setdefault("source", {})
+    source["dataset"] = recipe.dataset
+    source.setdefault("citation", ds.citation)
     write_log(log, tmp)
     read_log(tmp)  # an importer's output passes the same checks as any log
     shutil.rmtree(out, ignore_errors=True)
