@@ -44,17 +44,17 @@ def test_thesis_mission_has_a_point_every_25_cm_and_a_turn_per_corner(thesis_run
 def test_thesis_mission_visits_every_point_in_order_and_dwells_20_s(thesis_run):
     mission, run = thesis_run
     assert run.finished
-    idx = [a[1] for a in run.arrivals]
+    idx = [a.index for a in run.arrivals]
     assert idx == list(range(len(mission.waypoints)))
-    for (t, i, pose), nxt in zip(run.arrivals, [*run.arrivals[1:], None], strict=True):
-        wp = mission.waypoints[i]
+    for arr, nxt in zip(run.arrivals, [*run.arrivals[1:], None], strict=True):
+        wp, t, pose = mission.waypoints[arr.index], arr.t_rest_s, arr.pose_rest
         assert np.hypot(pose[0] - wp.x_m, pose[1] - wp.y_m) < 0.01
         assert abs(angle_diff(pose[2], wp.theta_rad)) < math.radians(2.0)
         if nxt is not None and wp.dwell_s > 0:
             # The robot stands still for the whole dwell, then leaves.
             k = (run.t_s >= t) & (run.t_s < t + wp.dwell_s - 1e-9)
             assert np.all(run.v_m_s[k] == 0.0) and np.all(run.omega_rad_s[k] == 0.0)
-            assert nxt[0] >= t + wp.dwell_s
+            assert nxt.t_reached_s >= t + wp.dwell_s
 
 
 def test_thesis_mission_keeps_to_the_polyline_and_the_speed(thesis_run):

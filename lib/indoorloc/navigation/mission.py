@@ -31,7 +31,15 @@ from .controller import ControllerParams, GoToPose, VelocityLimiter
 from .safe_mode import SafeMode
 from .unicycle import IdealUnicycle
 
-__all__ = ["Mission", "MissionRun", "MissionRunner", "Waypoint", "run_ideal", "run_mission"]
+__all__ = [
+    "Arrival",
+    "Mission",
+    "MissionRun",
+    "MissionRunner",
+    "Waypoint",
+    "run_ideal",
+    "run_mission",
+]
 
 
 @dataclass(frozen=True)
@@ -52,6 +60,18 @@ class Waypoint:
     @property
     def pose(self) -> np.ndarray:
         return np.array([self.x_m, self.y_m, self.theta_rad])
+
+
+@dataclass(frozen=True)
+class Arrival:
+    """One waypoint reached: when the estimate was first within tolerance, when the
+    robot had braked to rest there (the dwell starts), and the estimate at both."""
+
+    index: int
+    t_reached_s: float
+    pose_reached: np.ndarray
+    t_rest_s: float
+    pose_rest: np.ndarray
 
 
 @dataclass(frozen=True)
@@ -110,8 +130,7 @@ class MissionRunner:
 
     :meth:`command` is called once per control period with the pose *estimate* and the
     newest sonar ranges, and returns the (v_m_s, omega_rad_s) to send, after the
-    robot's acceleration limits. ``arrivals`` lists (t_s, waypoint index, estimated pose)
-    each time the robot came to rest at a waypoint.
+    robot's acceleration limits. ``arrivals`` lists an :class:`Arrival` per waypoint.
     """
 
     def __init__(
@@ -126,7 +145,8 @@ class MissionRunner:
         self.limiter = VelocityLimiter(robot)
         self.index = 0
         self.phase = "drive"
-        self.arrivals: list[tuple[float, int, np.ndarray]] = []
+        self.arrivals: list[Arrival] = []
+        self._reached: tuple[float, np.ndarray] | None = None
         self._dwell_until_s = 0.0
         self._controller = self._leg(0)
         self._overridden = False
@@ -149,7 +169,9 @@ class MissionRunner:
                 self.phase = "drive"
         if self.phase == "brake" and self.limiter.v_m_s == 0.0 == self.limiter.omega_rad_s:
             wp = self.mission.waypoints[self.index]
-            self.arrivals.append((t_s, self.index, np.asarray(pose, float).copy()))
+            t_reached, pose_reached = self._reached
+            rest = np.asarray(pose, dtype=float).copy()
+            self.arrivals.append(Arrival(self.index, t_reached, pose_reached, t_s, rest))
             self.phase = "dwell"
             self._dwell_until_s = t_s + wp.dwell_s
         if self.phase == "drive":
@@ -166,6 +188,7 @@ class MissionRunner:
                     # Latched: a pose estimate that jumps (a beacon fix) after the goal
                     # was reached must not send the robot chasing it.
                     self.phase = "brake"
+                    self._reached = (t_s, np.asarray(pose, dtype=float).copy())
         return self.limiter.apply(*target, dt_s)
 
 
@@ -183,9 +206,9 @@ class MissionRun:
     safe_history: list = field(default_factory=list)
 
     def arrival_errors_m(self) -> np.ndarray:
-        """Distance between true pose and estimate at each arrival (the thesis's Table 3
-        compares the ruler with the estimate at each stop)."""
-        idx = np.searchsorted(self.t_s, [a[0] for a in self.arrivals])
+        """Distance between true pose and estimate at each stop, once at rest (the
+        thesis's Table 3 compares the ruler with the estimate at each stop)."""
+        idx = np.searchsorted(self.t_s, [a.t_rest_s for a in self.arrivals])
         return np.hypot(*(self.true_poses[idx, :2] - self.estimated_poses[idx, :2]).T)
 
 
