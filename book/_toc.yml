@@ -6,6 +6,7 @@ parts:
       - file: notebooks/odometry
       - file: notebooks/speed_estimation
       - file: notebooks/calibration
+      - file: notebooks/gyrodometry
   - caption: Appendices
     chapters:
       - file: book/log_format

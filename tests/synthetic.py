@@ -36,6 +36,8 @@ class SyntheticRun:
     gyro_bias_rad_s: float = 0.0
     gyro_scale: float = 1.0
     gyro_noise_rad_s: float = 0.0
+    gyro_sampling: str = "interval_mean"
+    """Each gyro sample is the interval's mean rate (exact for piecewise-constant rates)."""
     beacon_every: int = 1
     """A beacon fix every this many samples (0: no beacon stream)."""
     beacon_noise_m: float = 0.0
@@ -119,7 +121,13 @@ def make_log(run: SyntheticRun = SyntheticRun(), seed: int = 0) -> Log:
     streams["ground_truth"] = pd.DataFrame(
         {"t": t, "x": poses[:, 0], "y": poses[:, 1], "theta": poses[:, 2]}
     )
-    meta = {"format_version": 1, "robot": run.nominal.to_dict(), **(run.meta_extra or {})}
+    zero = {"x_m": 0.0, "y_m": 0.0, "theta_rad": 0.0}
+    meta = {
+        "format_version": 1,
+        "robot": run.nominal.to_dict(),
+        "sensors": {"gyro": {"mount": zero, "sampling": run.gyro_sampling}},
+        **(run.meta_extra or {}),
+    }
     return Log(meta, streams)
 
 

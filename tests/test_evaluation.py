@@ -12,6 +12,7 @@ from hypothesis import strategies as st
 
 from indoorloc.evaluation import (
     associate,
+    error_by_distance,
     error_pct_at_stops,
     evaluate,
     json_safe,
@@ -150,3 +151,12 @@ def test_json_safe_replaces_nan_by_none():
         "b": {"c": [1.0, None]},
         "d": 2,
     }
+
+
+def test_error_by_distance_bins_by_the_true_distance_from_the_origin():
+    gt = line_truth()  # x from 0 to 1 m
+    est = est_frame(gt.t, gt.x + np.where(gt.x < 0.5, 0.01, 0.1), gt.y, gt.theta)
+    table = error_by_distance(associate(gt, est), [0.0, 0.5, 1.01, 2.0])
+    np.testing.assert_allclose(table.distance_m, [0.25, 0.755])  # the empty bin is left out
+    np.testing.assert_allclose(table.position_median_m, [0.01, 0.1], rtol=1e-9)
+    assert table.n.tolist() == [50, 51]

@@ -19,7 +19,13 @@ from indoorloc.experiments.fusion_thesis import (
     with_wheel_slip,
 )
 from indoorloc.fusion import localize, make
-from indoorloc.fusion.gyrodometry import ThesisKFParams, ThesisRateFilter, steady_state_gain
+from indoorloc.fusion.gyrodometry import (
+    GyroAverager,
+    ThesisKFParams,
+    ThesisRateFilter,
+    gyro_sampling,
+    steady_state_gain,
+)
 from indoorloc.fusion.odometry import Calibration
 from indoorloc.logs import Log, Message
 
@@ -224,6 +230,26 @@ def test_switching_without_bumps_is_calibrated_odometry():
     b = localize(log, "calibrated_odometry")
     assert est.switched_t_s == []
     np.testing.assert_array_equal(a[["x", "y", "theta"]], b[["x", "y", "theta"]])
+
+
+def test_instantaneous_gyro_samples_give_the_exact_mean_over_a_ramp():
+    # a yaw rate ramping linearly, sampled at instants: the trapezoid is exact
+    cal = Calibration(gyro_bias_rad_s=0.01, gyro_scale=1.02)
+    avg = GyroAverager(cal, "instant")
+    avg.reset(0.0)
+
+    def rate(t):
+        return 0.2 + 0.5 * t
+
+    avg.add(0.0, 1.02 * rate(0.0) + 0.01)
+    avg.take()  # the reset instant itself covers no time
+    for k in range(1, 20):
+        t0, t1 = 0.1 * (k - 1), 0.1 * k
+        avg.add(t1, 1.02 * rate(t1) + 0.01)
+        assert avg.take() == pytest.approx(rate(0.5 * (t0 + t1)), rel=1e-12)
+    with pytest.raises(ValueError, match=r"sensors\.gyro\.sampling: must be one of"):
+        gyro_sampling({"sensors": {"gyro": {"sampling": "mean"}}})
+    assert gyro_sampling({}) == "instant"
 
 
 # --- Northstar and the two methods ----------------------------------------------------

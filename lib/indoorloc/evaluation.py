@@ -27,6 +27,7 @@ NEES
 
 from __future__ import annotations
 
+import itertools
 import math
 from dataclasses import dataclass
 
@@ -40,6 +41,7 @@ __all__ = [
     "MIN_DISTANCE_M",
     "Association",
     "associate",
+    "error_by_distance",
     "error_pct_at_stops",
     "evaluate",
     "json_safe",
@@ -191,7 +193,7 @@ def evaluate(
 def error_pct_at_stops(
     ground_truth: pd.DataFrame,
     estimate: pd.DataFrame,
-    min_stop_s: float = 5.0,
+    min_stop_s: float = 1.0,
     max_speed_m_s: float = 0.005,
 ) -> pd.DataFrame:
     """Eq. 27 where the thesis measured it: at the end of every stop of the robot.
@@ -217,6 +219,34 @@ def error_pct_at_stops(
             continue
         rows.append((a.t_s[k], a.distance_m[k], err[k], 100.0 * err[k] / a.distance_m[k]))
     return pd.DataFrame(rows, columns=["t", "distance_m", "error_m", "error_pct"])
+
+
+def error_by_distance(assoc: Association, edges_m, origin_xy=(0.0, 0.0)) -> pd.DataFrame:
+    """Errors grouped by the true distance from ``origin_xy`` (Northstar's, Sec. 4.7).
+
+    One row per bin ``[edges_m[i], edges_m[i + 1])`` that holds rows: its centre, the
+    count, the median and 95th percentile of the position error (m) and of the absolute
+    heading error (deg).
+    """
+    edges = np.asarray(edges_m, dtype=float)
+    d = np.hypot(assoc.truth[:, 0] - origin_xy[0], assoc.truth[:, 1] - origin_xy[1])
+    pos, head = assoc.position_error_m, np.degrees(np.abs(assoc.heading_error_rad))
+    rows = []
+    for lo, hi in itertools.pairwise(edges):
+        m = (d >= lo) & (d < hi)
+        if m.any():
+            rows.append(
+                (
+                    0.5 * (lo + hi),
+                    int(m.sum()),
+                    float(np.median(pos[m])),
+                    float(np.percentile(pos[m], 95)),
+                    float(np.median(head[m])),
+                    float(np.percentile(head[m], 95)),
+                )
+            )
+    cols = ["distance_m", "n", "position_median_m", "position_p95_m"]
+    return pd.DataFrame(rows, columns=[*cols, "heading_median_deg", "heading_p95_deg"])
 
 
 def json_safe(obj):

@@ -116,11 +116,12 @@ def calibrated(log: Log, calibration: Calibration) -> Log:
 
 
 def with_wheel_slip(log: Log, t_s: float, extra_right_m: float) -> Log:
-    """A copy of ``log`` whose right encoder counts ``extra_right_m`` of spin at ``t_s``.
+    """A copy of ``log`` whose right encoder counts ``extra_right_m`` more at ``t_s``.
 
-    A wheel spinning on a bump or a slippery spot: the encoder turns, the robot does
-    not (thesis Sec. 2.1.2.1, non-systematic errors). Only wheels.csv changes; the
-    odometry stream, computed from it on the robot, is dropped.
+    Positive: the wheel spins on a bump or a slippery spot (the encoder turns, the robot
+    does not); negative: it skids (the robot moves, the wheel does not turn). Either is
+    a non-systematic error of thesis Sec. 2.1.2.1 that the gyro does not see. Only
+    wheels.csv changes; the odometry stream, computed from it on the robot, is dropped.
     """
     w = log.wheels.copy()
     ticks = round(extra_right_m / log.robot.metres_per_tick_right)
@@ -190,7 +191,7 @@ def gyrodometry_experiment(seed: int = 0, seeds: int = 1, quick: bool = False) -
         log = simulated_run(scenario, s)
         runs.append(score(log, run_methods(log, methods)))
         t_slip = float(log.wheels["t"].iloc[len(log.wheels) // 3])
-        slipped = with_wheel_slip(log, t_slip, 0.02)
+        slipped = with_wheel_slip(log, t_slip, -0.02)
         slips.append(score(slipped, run_methods(slipped, methods)))
     return {
         "scenario": scenario,

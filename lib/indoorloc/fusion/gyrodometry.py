@@ -31,7 +31,8 @@ ratio of Q to R within a unit system; the chapter shows how little the other rea
 change them.
 
 Each wheel (or odometry) sample closes one filter cycle; gyro samples in between are
-averaged over the cycle (their mean rate is the third measurement). A cycle without a
+averaged over the cycle (their mean rate is the third measurement; :class:`GyroAverager`
+for instantaneous and interval-mean samples). A cycle without a
 gyro sample updates the wheel speeds only.
 """
 
@@ -46,36 +47,64 @@ from .base import Estimator, register_method
 from .odometry import Calibration, MotionSource, arc_step
 
 __all__ = [
+    "GYRO_SAMPLING",
     "SWITCH_THRESHOLD_RAD_S",
     "GyroAverager",
     "Gyrodometry",
     "GyrodometrySwitching",
     "ThesisKFParams",
     "ThesisRateFilter",
+    "gyro_sampling",
     "steady_state_gain",
 ]
+
+
+GYRO_SAMPLING = ("instant", "interval_mean")
+"""What a gyro sample is: the rate at its instant (an ADC reading; the default), or the
+mean rate over the interval since the previous sample (a delta-angle output). Logs say
+which in ``meta.toml [sensors.gyro] sampling``."""
+
+
+def gyro_sampling(meta: dict | None) -> str:
+    """The gyro's sampling convention from ``meta`` (:data:`GYRO_SAMPLING`)."""
+    spec = ((meta or {}).get("sensors") or {}).get("gyro") or {}
+    value = spec.get("sampling", "instant") if isinstance(spec, dict) else "instant"
+    if value not in GYRO_SAMPLING:
+        raise ValueError(
+            f"meta.toml: sensors.gyro.sampling: must be one of {', '.join(GYRO_SAMPLING)}, "
+            f"found {value!r}"
+        )
+    return value
 
 
 class GyroAverager:
     """Mean calibrated yaw rate over the gyro samples since the last :meth:`take`.
 
-    A sample at ``t_k`` stands for the interval since the previous sample (the first
-    interval starts at :meth:`reset`'s time).
+    Instantaneous samples are integrated by the trapezoidal rule, so that over a speed
+    ramp the mean matches the wheels' (whose counts over a cycle are a mean by nature);
+    the first sample, with no predecessor, is held back to :meth:`reset`'s time.
+    Interval-mean samples are each held over the interval they end.
     """
 
-    def __init__(self, calibration: Calibration):
+    def __init__(self, calibration: Calibration, sampling: str = "instant"):
+        if sampling not in GYRO_SAMPLING:
+            raise ValueError(f"sampling must be one of {GYRO_SAMPLING}, found {sampling!r}")
         self.calibration = calibration
+        self.trapezoid = sampling == "instant"
         self._t_prev: float | None = None
+        self._w_prev: float | None = None
         self._angle_rad = 0.0
         self._span_s = 0.0
 
     def reset(self, t_s: float) -> None:
-        self._t_prev, self._angle_rad, self._span_s = t_s, 0.0, 0.0
+        self._t_prev, self._w_prev, self._angle_rad, self._span_s = t_s, None, 0.0, 0.0
 
     def add(self, t_s: float, omega_z_rad_s: float) -> None:
         dt = t_s - self._t_prev
-        self._t_prev = t_s
-        self._angle_rad += self.calibration.gyro_rate(omega_z_rad_s) * dt
+        w = self.calibration.gyro_rate(omega_z_rad_s)
+        mean = 0.5 * (w + self._w_prev) if self.trapezoid and self._w_prev is not None else w
+        self._t_prev, self._w_prev = t_s, w
+        self._angle_rad += mean * dt
         self._span_s += dt
 
     def take(self) -> float | None:
@@ -167,7 +196,7 @@ class _GyroMethod(Estimator):
         self._pose = np.asarray(pose0, dtype=float).copy()
         self.motion = MotionSource(self.robot, self.calibration, self.streams_available)
         self.motion.reset(self.t_s)
-        self.gyro = GyroAverager(self.calibration)
+        self.gyro = GyroAverager(self.calibration, gyro_sampling(self.meta))
         self.gyro.reset(self.t_s)
 
     @property
