@@ -213,6 +213,19 @@ def test_enmt482_counts_and_fix_accuracy(enmt):
     assert enmt.meta["sensors"]["beacon"]["mount"] == {"x_m": 0.0, "y_m": 0.0, "theta_rad": 0.0}
 
 
+def test_enmt482_fix_variances_explain_simultaneous_sightings(enmt):
+    """Two markers seen at one instant give two fixes of one pose: their difference tests
+    the variances without trusting the SLAM reference."""
+    two = enmt.beacon[enmt.beacon.t.duplicated(keep=False)]
+    a, b = two.iloc[0::2].reset_index(drop=True), two.iloc[1::2].reset_index(drop=True)
+    assert len(a) == 212 and (a.t == b.t).all()
+    for col in ("x", "y", "theta"):
+        d = (a[col] - b[col]).to_numpy()
+        d = wrap_angle(d) if col == "theta" else d
+        ratio = np.mean(d**2 / (a[f"var_{col}"] + b[f"var_{col}"]).to_numpy())
+        assert 0.7 < ratio < 1.15, (col, ratio)  # measured 0.85, 1.04, 0.78
+
+
 def test_enmt482_flags_the_slam_jumps(enmt):
     g = enmt.ground_truth
     jumps = g.t[g.jump == 1].to_numpy() - g.t.iloc[0]

@@ -17,9 +17,11 @@ What the importer makes of it:
 ``beacon.csv``
     one absolute fix per marker sighting, the camera pose in the map frame,
     ``marker_in_map (+) inverse(marker_in_camera)``: the real stand-in for a Northstar fix.
-    Its variances carry the marker map covariance to the camera (first order); the
-    sighting's own noise, which grows about with distance squared, is left to the
-    estimator (column ``range`` is the distance to the marker).
+    Its variances carry the marker map covariance to the camera (first order). That
+    alone explains how far two markers seen at the same instant disagree (212 pairs:
+    mean ``d^2 / (var_1 + var_2)`` of 0.85, 1.04, 0.78 for x, y, theta), so no
+    range-dependent term is added; column ``range`` (distance to the marker) is kept
+    for estimators that want one.
 ``ground_truth.csv``
     the SLAM pose, one row per time, with ``jump = 1`` where its step disagrees with the
     on-board odometry's step by more than :data:`JUMP_M` or :data:`JUMP_RAD` (the
@@ -168,7 +170,7 @@ def import_enmt482(src: Path) -> Log:
         "omega_command (they lead by about 0.3 s and overstate omega by about 28 %)",
         "beacon.csv: camera pose in the map from each marker sighting, "
         "marker_in_map (+) inverse(marker_in_camera); variances from the marker map "
-        "covariance only (sighting noise grows about with range squared)",
+        "covariance (first order), which explains the spread of simultaneous sightings",
         "beacon_map.csv is not ordered by id: markers looked up by id",
         f"{len(data) - len(rows)} rows repeat a time (two markers seen): both sightings "
         "kept in beacon.csv, one row per time elsewhere",
