@@ -105,10 +105,14 @@ def stationary_mask(t_s, t_motion_s, moving, margin_s: float = 0.5) -> np.ndarra
 
 
 def log_spaced_clusters(n: int, per_decade: int = 10) -> np.ndarray:
-    """Cluster sizes m (samples per average) for the Allan deviation, 1 .. n // 2."""
-    if n < 4:
-        raise ValueError(f"need at least 4 samples for an Allan deviation, got {n}")
-    top = math.log10((n - 1) // 2)
+    """Cluster sizes m (samples per average) for the Allan deviation, 1 .. n // 10.
+
+    Beyond a tenth of the record an Allan deviation rests on fewer than ten independent
+    clusters and scatters by more than a quarter of its value, so the default stops there.
+    """
+    if n < 20:
+        raise ValueError(f"need at least 20 samples for an Allan deviation, got {n}")
+    top = math.log10(n // 10)
     m = np.unique(np.round(np.logspace(0, top, max(2, round(top * per_decade) + 1))))
     return m.astype(int)
 
