@@ -19,9 +19,14 @@ from indoorloc.calibration import (
     square_return_error,
     umbmark_exact,
 )
+from indoorloc.calibration.procedures import SlipParams, SlippingKinematicLab, drive_square
 from indoorloc.estimators.odometry import wheel_travel_to_motion
+from indoorloc.experiments.calibration import true_robot
+from indoorloc.fusion import localize
 from indoorloc.fusion.odometry import MotionSource
 from indoorloc.robot import PIONEER_3DX
+from indoorloc.simulation.sensors_rig import RigConfig
+from indoorloc.simulation.world import umbmark_hall
 
 D, B = PIONEER_3DX.wheel_diameter_m, PIONEER_3DX.wheelbase_m
 
@@ -62,3 +67,23 @@ def test_builders_compose():
     omega = np.linspace(-1.0, 1.0, 5)
     got = [cal.gyro_rate(w) for w in 1.01 * omega + math.radians(0.3)]
     assert np.allclose(got, omega, atol=1e-15)
+
+
+def test_fusion_dead_reckoning_with_the_table_follows_the_true_robot():
+    """End to end: a simulated log, its [calibration] table, the fusion's dead reckoning."""
+    true = true_robot()
+    rig = RigConfig(gyro=False, northstar=False, sonar=False)
+    sim = SlippingKinematicLab(umbmark_hall(), true, PIONEER_3DX, rig, slip=SlipParams(0.0))
+    drive_square(sim, PIONEER_3DX, clockwise=False)
+    log = sim.to_log()
+    exact = Calibration(
+        epsilon=true.wheelbase_m / B,
+        c_left=true.left_diameter_m / D,
+        c_right=true.right_diameter_m / D,
+    )
+    log.meta["calibration"] = exact.to_meta()
+    plain = localize(log, "odometry")[["x", "y"]].iloc[-1].to_numpy()
+    calibrated = localize(log, "calibrated_odometry")[["x", "y"]].iloc[-1].to_numpy()
+    assert np.hypot(*(plain - sim.pose[:2])) > 0.1  # nominal odometry: decimetres off
+    # what is left: encoder quantisation and imperfections over 17 m of travel
+    assert np.hypot(*(calibrated - sim.pose[:2])) < 2e-3

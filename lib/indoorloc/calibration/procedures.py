@@ -40,6 +40,7 @@ __all__ = [
     "DriveParams",
     "SlipParams",
     "SlippingKinematicLab",
+    "drive_square",
     "gyro_at_rest",
     "gyro_turns",
     "protractor_turns",
@@ -126,7 +127,11 @@ def _commands(du_left_m: float, du_right_m: float, believed, nominal, rim_speed,
     )
 
 
-def _drive_square(sim, believed, clockwise: bool, side_m: float, drive: DriveParams):
+def drive_square(
+    sim, believed, clockwise: bool, side_m: float = UMBMARK_SIDE_M, drive: DriveParams | None = None
+):
+    """One UMBmark square on ``sim``, planned with the ``believed`` robot (module docstring)."""
+    drive = drive or DriveParams()
     nominal = sim.robot_nominal
     rate = sim.control_rate_hz
     pause = round(drive.pause_s * rate)
@@ -169,7 +174,7 @@ def umbmark_runs(
         errors = []
         for i in range(runs):
             sim = _lab(robot_true, robot_nominal, seed + j * runs + i, slip)
-            _drive_square(sim, believed, clockwise, side_m, drive)
+            drive_square(sim, believed, clockwise, side_m, drive)
             errors.append(sim.pose[:2] - _odometry_end(sim, believed)[:2])
         out.append(np.array(errors))
     return out[0], out[1]
