@@ -212,3 +212,22 @@ def test_cli_json_has_the_issue_shape():
             assert set(stats) == {"min", "max", "mean"}
             assert 0 <= stats["min"] <= stats["mean"] <= stats["max"]
     assert out["high"]["least_squares"]["max"] <= 0.1
+
+
+def test_encoder_characterisation_shows_the_model_parameters():
+    ch = se.encoder_characterisation()
+    p = RIG_ENCODER
+    # angle error: line offsets (std s pitches) plus a sine of amplitude A (variance A^2 / 2)
+    expected = math.hypot(p.edge_position_std_counts * PITCH, p.eccentricity_rad / math.sqrt(2))
+    assert np.std(ch["angle_error_rad"]) == pytest.approx(expected, rel=0.1)
+    # intervals: difference of two independent offsets
+    assert np.std(ch["interval_ratio"]) == pytest.approx(
+        math.sqrt(2) * p.edge_position_std_counts, rel=0.1
+    )
+    r = ch["capture_rounding_s"]
+    assert r.min() >= 0 and r.max() < 1 / p.capture_clock_hz
+    lost = ch["fraction_lost"]
+    # interval spread 1.4 %: none lost 5 % below the rate, (almost) all 5 % above
+    assert np.all(lost[ch["rate_ratio"] <= 0.95 + 1e-9] == 0)
+    assert np.all(lost[ch["rate_ratio"] >= 1.05 - 1e-9] > 0.99)
+    assert 0.3 < float(np.interp(1.0, ch["rate_ratio"], lost)) < 0.7

@@ -10,6 +10,7 @@ estimator on a speed ramp, its convergence time and its error over the whole spe
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 import numpy as np
 
@@ -31,8 +32,8 @@ from ..estimators.speed import (
     sampling_time_nonlinear,
     t_method_speed,
 )
-from ..sensors.encoder import IncrementalEncoder
-from ..simulation.motor_rig import DaqCounter, RigParams, RigRun, run_rig
+from ..sensors.encoder import EncoderParams, IncrementalEncoder
+from ..simulation.motor_rig import RIG_ENCODER, DaqCounter, RigParams, RigRun, run_rig
 from . import register
 
 __all__ = [
@@ -42,6 +43,7 @@ __all__ = [
     "THESIS_TABLE2",
     "case",
     "convergence_time",
+    "encoder_characterisation",
     "error_stats",
     "estimate_all",
     "ramp_delays",
@@ -372,6 +374,43 @@ def speed_sweep(
             # t_from_s lets the one-revolution window fill (0.16 s at 1 V)
             errs[k].append(error_stats(run, t, w, t_from_s)["mean"])
     return {"volts": [float(v) for v in volts], "rpm": rpm, "error_percent": errs}
+
+
+def encoder_characterisation(
+    params: EncoderParams = RIG_ENCODER, speed_rad_s: float = 100.0, seed: int = 0
+) -> dict:
+    """The encoder model's imperfections, measured on its own edges.
+
+    One unit (drawn from ``seed``) turns at a constant speed for two revolutions. Returns
+    the angle error of each edge (true shaft angle at the edge minus its nominal line
+    angle, rad) against the shaft angle; each edge interval relative to one nominal
+    pitch; the capture clock's rounding of each time stamp (s); and, for edge rates
+    from 0.9 to 1.1 of ``max_count_rate_hz``, the fraction of edges lost.
+    """
+    fine = replace(params, capture_clock_hz=1e12)
+    t = np.arange(0.0, 2 * 2 * math.pi / speed_rad_s, 2e-5)
+    enc = IncrementalEncoder(fine, np.random.default_rng(seed))
+    te, ce = enc.edges(t, speed_rad_s * t)
+    theta = speed_rad_s * te
+    nominal = (ce + enc.zero_edge) * params.rad_per_count
+    captured, _ = IncrementalEncoder(params, np.random.default_rng(seed)).edges(t, speed_rad_s * t)
+    ratios = np.linspace(0.9, 1.1, 21)
+    lost = []
+    for r in ratios:
+        w = r * params.max_count_rate_hz * params.rad_per_count
+        t_r = np.arange(0.0, 2 * 2 * math.pi / w, 0.05 * params.rad_per_count / w)
+        unit = IncrementalEncoder(params, np.random.default_rng(seed))
+        unlimited = replace(params, max_count_rate_hz=math.inf)
+        n_physical = IncrementalEncoder(unlimited, np.random.default_rng(seed)).counts(w * t_r)
+        lost.append(1.0 - unit.counts(w * t_r, t_r)[-1] / n_physical[-1])
+    return {
+        "shaft_angle_rad": theta,
+        "angle_error_rad": theta - nominal,
+        "interval_ratio": np.diff(te) * speed_rad_s / params.rad_per_count,
+        "capture_rounding_s": te - captured,
+        "rate_ratio": ratios,
+        "fraction_lost": np.array(lost),
+    }
 
 
 @register("speed-estimation", "speed from encoder pulses: Table 2 and better estimators")
