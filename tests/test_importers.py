@@ -314,7 +314,7 @@ def test_yaw_from_quaternion():
         assert abs(yaw_from_quaternion(0, 0, math.sin(yaw / 2), math.cos(yaw / 2)) - yaw) < 1e-12
 
 
-def _write_bag(path, ros: int):
+def _write_bag(path, ros: int, tilted_imu: bool = False):
     from rosbags.typesys import Stores, get_typestore
 
     ts = get_typestore(Stores.ROS1_NOETIC if ros == 1 else Stores.ROS2_HUMBLE)
@@ -340,9 +340,15 @@ def _write_bag(path, ros: int):
             header=header(k), child_frame_id="base", pose=PwC(pose=pose, covariance=cov),
             twist=TwC(twist=twist, covariance=cov),
         )  # fmt: skip
+        # A tilted IMU (turned 90 deg about x) sees the yaw rate on its y axis.
+        h = math.sqrt(0.5)
+        if tilted_imu:
+            imu_q, rate = Quat(x=h, y=0.0, z=0.0, w=h), Vec(x=0.0, y=0.3 * k, z=0.0)
+        else:
+            imu_q, rate = q, Vec(x=0.0, y=0.0, z=0.3 * k)
         imu = T["sensor_msgs/msg/Imu"](
-            header=header(k), orientation=q, orientation_covariance=np.zeros(9),
-            angular_velocity=Vec(x=0.0, y=0.0, z=0.3 * k),
+            header=header(k), orientation=imu_q, orientation_covariance=np.zeros(9),
+            angular_velocity=rate,
             angular_velocity_covariance=np.full(9, 0.002),
             linear_acceleration=Vec(x=0.0, y=0.0, z=9.8),
             linear_acceleration_covariance=np.zeros(9),
@@ -368,10 +374,10 @@ def _write_bag(path, ros: int):
             writer.write(conns[topic], (100 + k // 3) * 1_000_000_000, ser(m, type(m).__msgtype__))
 
 
-@pytest.mark.parametrize("ros", [1, 2])
-def test_rosbag_round_trip(tmp_path, ros):
+@pytest.mark.parametrize(("ros", "tilted_imu"), [(1, False), (2, False), (1, True)])
+def test_rosbag_round_trip(tmp_path, ros, tilted_imu):
     bag = tmp_path / ("b.bag" if ros == 1 else "b2")
-    _write_bag(bag, ros)
+    _write_bag(bag, ros, tilted_imu)
     log = run_importer("rosbag", bag, topics={"beacon": "/fix"})
     t = [100.5, 101.5, 102.5]
     assert log.odometry.t.tolist() == t and log.gyro.t.tolist() == t
@@ -385,6 +391,21 @@ def test_rosbag_round_trip(tmp_path, ros):
         run_importer("rosbag", bag, topics={"beacon": "/imu"})
     with pytest.raises(ValueError, match="no topic '/nope'; the bag has /fix"):
         run_importer("rosbag", bag, topics={"gyro": "/nope"})
+
+
+@needs("rl-test1")
+def test_rosbag_real_husky_imu_is_mounted_rotated():
+    """test1's IMU shows the yaw on its y axis; rotated by its own orientation, its turn
+    agrees with the wheels' to 4 % (-3.60 vs -3.46 rad), where its raw z gives -0.13."""
+    src = datasets.fetch("robot_localization_bags", ("test1.bag",))
+    log = run_importer("rosbag", src, bag="test1.bag")
+    g, o = log.gyro, log.odometry
+    turn_gyro = np.sum(g.omega_z.to_numpy()[:-1] * np.diff(g.t))
+    turn_raw_z = np.sum(g.imu_wz.to_numpy()[:-1] * np.diff(g.t))
+    turn_wheels = np.sum(o.omega.to_numpy()[:-1] * np.diff(o.t))
+    assert abs(turn_gyro / turn_wheels - 1) < 0.05
+    assert abs(turn_raw_z) < 0.2
+    assert np.corrcoef(g.omega_z, np.interp(g.t, o.t, o.omega))[0, 1] > 0.8
 
 
 @needs("rl-test2")

@@ -313,11 +313,23 @@ def available(log_name: str) -> bool:
     return all((root / n).exists() for n in names)
 
 
+def _importer_code_hash(fmt: str) -> str:
+    """Hash of the importer's source, so that a changed importer re-imports its logs."""
+    from .logs import importers
+
+    module = importers.FORMATS[fmt][0]
+    root = Path(importers.__file__).parent
+    h = hashlib.sha256()
+    for f in (root / "__init__.py", root / f"{module}.py"):
+        h.update(f.read_bytes())
+    return h.hexdigest()
+
+
 def imported_log(log_name: str) -> Path:
     """Directory of ``log_name`` in the project's log format, imported once and cached.
 
-    The cache is keyed by the inputs' sha256 and the importer's options; a stale or
-    half-written import is redone.
+    The cache is keyed by the inputs' sha256, the importer's options and its source
+    code; a stale or half-written import is redone.
     """
     from .logs.importers import run_importer
 
@@ -329,6 +341,7 @@ def imported_log(log_name: str) -> Path:
     ds = _dataset(recipe.dataset)
     key = {
         "importer": recipe.importer,
+        "code": _importer_code_hash(recipe.importer),
         "options": dict(recipe.options),
         "sha256": {
             f.name: f.sha256 for f in ds.files if recipe.files is None or f.name in recipe.files

@@ -12,7 +12,13 @@ Messages per stream:
     ``v`` = twist.linear.x, ``omega`` = twist.angular.z (body frame), with their
     variances ``var_v``, ``var_omega``; as ``beacon`` / ``ground_truth``, its pose.
 ``sensor_msgs/Imu`` -> ``gyro``
-    ``omega_z`` = angular_velocity.z, with ``var_omega_z``.
+    ``omega_z`` = the vertical component of angular_velocity, rotated into the world
+    frame by the IMU's own orientation (roll and pitch are gravity-referenced, so this
+    needs no tf); angular_velocity.z when the message has no orientation (covariance
+    -1, REP 145). IMUs are mounted rotated: the Husky's in ``test1.bag`` shows its yaw
+    on its y axis (total turn -3.60 rad rotated, -0.13 rad on z; wheels: -3.46 rad).
+    The raw rates are kept as ``imu_wx``, ``imu_wy``, ``imu_wz``; ``var_omega_z`` is
+    the z entry of the covariance.
 ``geometry_msgs/PoseStamped``, ``PoseWithCovarianceStamped`` -> ``beacon`` / ``ground_truth``
     x, y and the yaw of the orientation; variances from the covariance if there is one.
 
@@ -66,10 +72,16 @@ def _row(stream: str, msgtype: str, msg) -> dict:
         tw, cov = msg.twist.twist, msg.twist.covariance
         return {"v": tw.linear.x, "omega": tw.angular.z, "var_v": cov[0], "var_omega": cov[35]}
     if stream == "gyro":
-        return {
-            "omega_z": msg.angular_velocity.z,
-            "var_omega_z": msg.angular_velocity_covariance[8],
-        }
+        w, q = msg.angular_velocity, msg.orientation
+        row = {"omega_z": w.z, "var_omega_z": msg.angular_velocity_covariance[8]}
+        if msg.orientation_covariance[0] != -1.0 and q.x**2 + q.y**2 + q.z**2 + q.w**2 > 0.5:
+            # Vertical component of the rate: third row of R(q) (IMU frame -> world).
+            row["omega_z"] = (
+                2.0 * (q.x * q.z - q.w * q.y) * w.x
+                + 2.0 * (q.y * q.z + q.w * q.x) * w.y
+                + (1.0 - 2.0 * (q.x**2 + q.y**2)) * w.z
+            )
+        return {**row, "imu_wx": w.x, "imu_wy": w.y, "imu_wz": w.z}
     pose = msg.pose if msgtype.endswith("PoseStamped") else msg.pose.pose
     q = pose.orientation
     row = {"x": pose.position.x, "y": pose.position.y}
@@ -155,6 +167,11 @@ def import_rosbag(src: Path, bag: str | None = None, topics: dict[str, str] | No
         notes.append(
             f"{stream}.csv from {topic} ({chosen[stream][1]}): {len(records)} messages, "
             f"{out_of_order} out of order (sorted), {repeated} repeated stamps removed"
+        )
+    if "gyro" in streams:
+        notes.append(
+            "gyro.csv omega_z: vertical component of the IMU rate, rotated by the IMU's "
+            "own orientation (raw axes kept as imu_wx, imu_wy, imu_wz)"
         )
     notes.append("sensor mounting poses not read from the bag's tf: zero offsets assumed")
     sensors = {
