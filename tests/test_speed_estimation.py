@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import math
 
 import numpy as np
@@ -9,7 +10,6 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from indoorloc import experiments
 from indoorloc.estimators.speed import (
     RPM,
     TABLE1_HIGH,
@@ -203,8 +203,10 @@ def test_rig_errors_meet_the_targets(low_case):
     assert err["t_method"]["mean"] > 0.5  # line errors enter the T method in full
 
 
-def test_cli_json_has_the_issue_shape():
-    out = experiments.run("speed-estimation", quick=True)
+def test_cli_json_has_the_issue_shape(cli):
+    code, stdout, stderr = cli("run", "speed-estimation", "--json", "--quick")
+    assert code == 0 and stderr == ""
+    out = json.loads(stdout)
     assert set(out) == {"low", "high"}
     for speed in out.values():
         assert list(speed) == list(se.ESTIMATORS)
