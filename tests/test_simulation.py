@@ -326,6 +326,18 @@ def test_every_scenario_is_documented_and_unknown_names_fail():
         get_scenario("exp3")
 
 
+def test_eq27_on_experiment_2_is_zero_for_a_perfect_robot_and_grows_for_the_lab_one():
+    from indoorloc.experiments.simulated_lab import exp2_odometry_error_pct
+
+    perfect = exp2_odometry_error_pct(robot_true=PIONEER_3DX)
+    assert len(perfect["error_pct"]) == len(get_scenario("exp2").waypoints)
+    assert perfect["max_pct"] < 0.05  # encoder quantisation and eccentricity only
+    lab = exp2_odometry_error_pct()
+    assert lab["max_pct"] > 20 * perfect["max_pct"]
+    # the error of an integrating heading error grows along the path
+    assert np.mean(lab["error_pct"][-10:]) > np.mean(lab["error_pct"][:10])
+
+
 # --------------------------------------------------------------------------- CLI
 
 

@@ -12,32 +12,16 @@ import sys
 import numpy as np
 import pytest
 
-from indoorloc.estimators.odometry import odometry_from_ticks
-from indoorloc.geometry import angle_diff
 from indoorloc.robot import PIONEER_3DX
-from indoorloc.simulation import RigConfig, make_simulator, thesis_lab
+from indoorloc.simulation import RigConfig, thesis_lab
 from indoorloc.simulation.kinematic import KinematicLab
-from indoorloc.simulation.scenarios import LAB_ROBOT_TRUE
 
 pytest.importorskip("pybullet")
 
+from indoorloc.experiments.simulated_lab import defect_table, engine_agreement
 from indoorloc.simulation.pybullet_lab import PyBulletLab
 
 ENCODERS_ONLY = RigConfig(gyro=False, northstar=False, sonar=False)
-
-
-def _commands():
-    """7 s: straight at 0.3 m/s, an on-the-spot turn, an arc, a stop."""
-    vl = np.r_[np.full(20, 0.3), np.full(15, -0.1), np.full(25, 0.15), np.full(10, 0.0)]
-    vr = np.r_[np.full(20, 0.3), np.full(15, 0.1), np.full(25, 0.3), np.full(10, 0.0)]
-    return vl, vr
-
-
-def _truth(engine, world, robot, start=(0.5, 0.5, 0.3)):
-    sim = make_simulator(engine, world=world, robot_true=robot, rig=ENCODERS_ONLY, start_pose=start)
-    with sim:
-        sim.drive(*_commands())
-        return sim.readings("ground_truth")[["x", "y", "theta"]].to_numpy()
 
 
 def test_pybullet_and_the_kinematic_twin_agree_on_a_flat_floor():
@@ -46,52 +30,43 @@ def test_pybullet_and_the_kinematic_twin_agree_on_a_flat_floor():
     What remains is dynamics the twin leaves out (the chassis' inertia against the
     motors, the contact's compliance): measured 0.7 mm and 0.02 deg.
     """
-    flat = thesis_lab().flat()
-    kin = _truth("kinematic", flat, LAB_ROBOT_TRUE)
-    phy = _truth("pybullet", flat, LAB_ROBOT_TRUE)
-    assert kin.shape == phy.shape
-    assert np.hypot(*(kin[:, :2] - phy[:, :2]).T).max() < 0.002
-    assert np.degrees(np.abs(angle_diff(kin[:, 2], phy[:, 2]))).max() < 0.1
+    agree = engine_agreement()
+    kin, phy = agree["paths"]["kinematic"], agree["paths"]["pybullet"]
+    assert kin.shape == phy.shape and np.array_equal(kin[:, 0], phy[:, 0])
+    assert agree["max_position_diff_m"] < 0.002
+    assert agree["max_heading_diff_deg"] < 0.1
     # and the path is long enough for that to mean something: > 1 m, > 100 deg
-    assert np.hypot(*np.diff(kin[:, :2], axis=0).T).sum() > 1.0
-    assert np.ptp(np.unwrap(kin[:, 2])) > math.radians(100)
+    assert agree["path_length_m"] > 1.0
+    assert np.ptp(np.unwrap(kin[:, 3])) > math.radians(100)
 
 
-def _odometry_error(start, world, steps):
-    """Nominal odometry minus truth after driving ``steps`` [(vl, vr, periods), ...]."""
-    with PyBulletLab(
-        world=world, robot_true=PIONEER_3DX, rig=ENCODERS_ONLY, start_pose=start
-    ) as sim:
-        for vl, vr, n in steps:
-            sim.step(vl, vr, n)
-        w, gt = sim.readings("wheels"), sim.readings("ground_truth")
-    truth = gt[["x", "y", "theta"]].to_numpy()
-    odo = odometry_from_ticks(w.ticks_left, w.ticks_right, PIONEER_3DX, pose0=truth[0])
-    return np.hypot(*(odo[-1, :2] - truth[-1, :2])), angle_diff(odo[-1, 2], truth[-1, 2])
+@pytest.fixture(scope="module")
+def defects():
+    return defect_table()
 
 
-STRAIGHT = [(0.3, 0.3, 40), (0.0, 0.0, 10)]
+def test_every_floor_defect_spoils_odometry_and_the_flat_floor_does_not(defects):
+    """Each drive over a defect against the same drive on a perfect floor (the nominal
+    robot: no systematic error). On the perfect floor odometry ends within 0.2 mm and
+    0.01 deg; each defect costs at least 25 times more (thesis Sec. 2.1.2.1)."""
+    for name, row in defects.items():
+        assert row["flat_position_error_m"] < 2e-4, name
+        assert abs(row["flat_heading_error_deg"]) < 0.01, name
+        assert row["position_error_m"] > 25 * max(row["flat_position_error_m"], 5e-5), name
 
 
-def test_one_wheel_over_the_cable_cover_turns_the_robot_behind_odometrys_back():
-    """A 1 cm bump under the left wheel only: that wheel rolls further than the floor
-    distance it covers, so odometry sees a turn the robot did not make (thesis Sec.
-    2.1.2.1). The same drive on the flat floor leaves odometry exact."""
-    start = (0.6, 1.0, math.pi / 2)  # the cover ends at x = 0.6: left wheel on, right off
-    d_bump, th_bump = _odometry_error(start, thesis_lab(), STRAIGHT)
-    d_flat, th_flat = _odometry_error(start, thesis_lab().flat(), STRAIGHT)
-    assert abs(math.degrees(th_flat)) < 0.02 and d_flat < 0.001
-    assert abs(math.degrees(th_bump)) > 0.3
-    assert d_bump > 0.005
-
-
-def test_the_slippery_patch_makes_the_wheels_spin_when_starting_and_stopping():
-    start = (1.4, 0.9, math.pi / 2)  # on the patch, facing along it
-    stop_go = [(0.2, 0.2, 10), (0.0, 0.0, 10)] * 2
-    d_slip, _ = _odometry_error(start, thesis_lab(), stop_go)
-    d_flat, _ = _odometry_error(start, thesis_lab().flat(), stop_go)
-    assert d_flat < 0.001
-    assert d_slip > 0.02  # the encoders count more than the 0.4 m the robot drove
+def test_how_each_defect_fools_the_encoders(defects):
+    # One wheel over a 1 cm cover rolls further than the floor distance it covers:
+    # odometry sees a turn the robot did not make.
+    assert abs(defects["cable cover under one wheel"]["heading_error_deg"]) > 0.3
+    # Wheels spin when speeding up and braking on the wet patch: 0.4 m driven, cm lost.
+    assert defects["slippery patch, stop and go"]["position_error_m"] > 0.02
+    # Turning on the spot there, the tyres skid: degrees of heading.
+    assert abs(defects["slippery patch, turn on the spot"]["heading_error_deg"]) > 1.0
+    # Both wheels cross the crack's lip together and the carpet's softness acts on
+    # both: distance, not heading.
+    for name in ("floor crack", "carpet"):
+        assert abs(defects[name]["heading_error_deg"]) < 0.02, name
 
 
 def test_wheels_roll_on_their_true_radius():

@@ -31,6 +31,8 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, field, is_dataclass
+from fractions import Fraction
+from functools import lru_cache
 
 import numpy as np
 import pandas as pd
@@ -188,18 +190,28 @@ def due_steps(k_first: int, k_last: int, rate_hz: float, physics_rate_hz: float)
     step at or after each of its own ticks ``j / rate_hz`` (step 0 included), so a
     10 Hz sensor on a 240 Hz physics clock samples every 24th step exactly.
     """
-    k = np.arange(k_first, k_last + 1)
+    if k_first == 0:
+        return np.concatenate([[0], due_steps(1, k_last, rate_hz, physics_rate_hz)])
+    # The pattern repeats every `period` steps: cache it per phase (one control period
+    # asks the same question over and over).
+    period = Fraction(rate_hz / physics_rate_hz).limit_denominator(1_000_000).denominator
+    offsets = _due_offsets(k_first % period, k_last - k_first + 1, rate_hz, physics_rate_hz)
+    return k_first + offsets
+
+
+@lru_cache(maxsize=4096)
+def _due_offsets(phase: int, n: int, rate_hz: float, physics_rate_hz: float) -> np.ndarray:
+    k = np.arange(phase, phase + n)
     ratio = rate_hz / physics_rate_hz
-    # ceil(j / ratio) is the step of tick j; a step is due when it starts a new tick.
-    count_upto = np.floor(k * ratio + 1e-9)
-    count_before = np.floor((k - 1) * ratio + 1e-9)
-    due = (count_upto > count_before) | (k == 0)
-    return k[due]
+    # a step is due when it starts a new tick: floor(k r) > floor((k - 1) r)
+    due = np.floor(k * ratio + 1e-9) > np.floor((k - 1) * ratio + 1e-9)
+    out = np.flatnonzero(due)
+    out.setflags(write=False)
+    return out
 
 
 Columns = dict[str, np.ndarray]
 """A chunk of readings: column name -> 1-D array, all of one length."""
-
 
 TIME_EPS_S = 1e-9
 """Time stamps this close count as equal (they are sums of float steps)."""
