@@ -199,3 +199,23 @@ def test_bad_parameters_and_inputs_raise_clear_errors():
         enc.counts(np.array([np.nan]))
     with pytest.raises(ValueError, match="gear_ratio"):
         WheelEncoder(EncoderParams(), 0.0, np.random.default_rng(0))
+
+
+@settings(max_examples=40, deadline=None)
+@given(
+    steps=st.lists(st.floats(-0.05, 0.05), min_size=2, max_size=300),
+    seed=st.integers(0, 1000),
+)
+def test_edges_back_and_forth_end_at_the_positional_count(steps, seed):
+    """Reversals: every crossing is an edge up or down, so the timed count is the position's."""
+    kw = dict(lines_per_rev=256, edge_position_std_counts=0.05, eccentricity_rad=1e-3)
+    th = np.cumsum(steps)
+    t = np.arange(th.size) * 1e-4
+    p = EncoderParams(max_count_rate_hz=math.inf, **kw)
+    positional = IncrementalEncoder(p, np.random.default_rng(seed)).counts(th)
+    timed = IncrementalEncoder(p, np.random.default_rng(seed))
+    np.testing.assert_array_equal(timed.counts(th, t), positional)
+    _, edge_counts = IncrementalEncoder(p, np.random.default_rng(seed)).edges(t, th)
+    assert np.all(np.abs(np.diff(edge_counts)) == 1)
+    if edge_counts.size:
+        assert edge_counts[-1] == positional[-1]
