@@ -103,11 +103,18 @@ class SlippingKinematicLab(KinematicLab):
         return truth
 
 
-def _lab(robot_true, robot_nominal, seed, slip, gyro=False) -> SlippingKinematicLab:
-    rig = RigConfig(gyro=gyro, northstar=False, sonar=False)
-    return SlippingKinematicLab(
-        umbmark_hall(), robot_true, robot_nominal, rig, seed=seed, slip=slip
-    )
+def _lab(robot_true, robot_nominal, seed, slip, engine: str = "kinematic"):
+    rig = RigConfig(gyro=False, northstar=False, sonar=False)
+    if engine == "kinematic":
+        return SlippingKinematicLab(
+            umbmark_hall(), robot_true, robot_nominal, rig, seed=seed, slip=slip
+        )
+    if engine == "pybullet":
+        # tyres, caster and motor torque limits in a physics engine; its slip is its own
+        from ..simulation.pybullet_lab import PyBulletLab
+
+        return PyBulletLab(umbmark_hall(), robot_true, robot_nominal, rig, seed=seed)
+    raise ValueError(f"engine must be 'kinematic' or 'pybullet', got {engine!r}")
 
 
 def _commands(du_left_m: float, du_right_m: float, believed, nominal, rim_speed, rate_hz):
@@ -160,12 +167,15 @@ def umbmark_runs(
     seed: int = 0,
     slip: SlipParams | None = None,
     drive: DriveParams | None = None,
+    engine: str = "kinematic",
 ) -> tuple[np.ndarray, np.ndarray]:
     """UMBmark return errors (m), clockwise and anticlockwise, shape (runs, 2) each.
 
     ``believed`` is the model the robot drives and dead-reckons with: the nominal robot
     before calibration, :func:`~.results.calibrated_robot` after. Run ``i`` uses seed
-    ``seed + i`` (anticlockwise runs continue after the clockwise ones).
+    ``seed + i`` (anticlockwise runs continue after the clockwise ones). ``engine``:
+    ``"kinematic"`` (the twin with ``slip``) or ``"pybullet"`` (the physics engine on
+    the flat hall; ``slip`` does not apply).
     """
     believed = believed or robot_nominal
     drive = drive or DriveParams()
@@ -173,9 +183,9 @@ def umbmark_runs(
     for j, clockwise in enumerate((True, False)):
         errors = []
         for i in range(runs):
-            sim = _lab(robot_true, robot_nominal, seed + j * runs + i, slip)
-            drive_square(sim, believed, clockwise, side_m, drive)
-            errors.append(sim.pose[:2] - _odometry_end(sim, believed)[:2])
+            with _lab(robot_true, robot_nominal, seed + j * runs + i, slip, engine) as sim:
+                drive_square(sim, believed, clockwise, side_m, drive)
+                errors.append(sim.pose[:2] - _odometry_end(sim, believed)[:2])
         out.append(np.array(errors))
     return out[0], out[1]
 

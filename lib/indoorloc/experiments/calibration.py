@@ -27,7 +27,13 @@ from ..calibration import (
     umbmark,
     umbmark_exact,
 )
-from ..calibration.procedures import gyro_at_rest, gyro_turns, protractor_turns, umbmark_runs
+from ..calibration.procedures import (
+    SlipParams,
+    gyro_at_rest,
+    gyro_turns,
+    protractor_turns,
+    umbmark_runs,
+)
 from ..robot import PIONEER_3DX, DiffDriveParams
 from . import register
 
@@ -103,6 +109,22 @@ def odometry_study(seed: int = 0, runs: int = 5) -> OdometryStudy:
         epsilon_least_squares(odo, ref),
         epsilon_trial_and_error(odo, ref),
     )
+
+
+def engine_check(study: OdometryStudy) -> dict:
+    """One square each way on both engines, before and after the exact calibration.
+
+    The kinematic twin runs without slip, so the two columns differ only by what the
+    physics engine adds (tyre contact, caster, motor torque): return errors in mm.
+    """
+    nominal, true = PIONEER_3DX, true_robot()
+    believed = {"before": nominal, "after": calibrated_robot(nominal, from_umbmark(study.exact))}
+    out = {}
+    for engine, slip in (("kinematic", SlipParams(0.0)), ("pybullet", None)):
+        for when, robot in believed.items():
+            cw, ccw = umbmark_runs(true, nominal, robot, runs=1, slip=slip, engine=engine)
+            out[(engine, when)] = {"cw": 1e3 * cw[0], "ccw": 1e3 * ccw[0]}
+    return out
 
 
 def _emax(cw, ccw) -> float:
