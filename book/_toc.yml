@@ -4,9 +4,11 @@ parts:
   - caption: The thesis, rebuilt
     chapters:
       - file: notebooks/odometry
+      - file: notebooks/simulated_lab
       - file: notebooks/speed_estimation
       - file: notebooks/calibration
       - file: notebooks/gyrodometry
+      - file: notebooks/northstar_fusion
   - caption: Appendices
     chapters:
       - file: book/log_format
