@@ -25,7 +25,7 @@ import pandas as pd
 
 from ..calibration.epsilon import epsilon_least_squares
 from ..calibration.gyro import bias_from_stationary, stationary_mask
-from ..evaluation import error_pct_at_stops, evaluate
+from ..evaluation import error_pct_at_stops, evaluate, json_safe
 from ..fusion import localize
 from ..fusion.odometry import Calibration
 from ..logs import Log
@@ -193,24 +193,29 @@ def gyrodometry_experiment(seed: int = 0, seeds: int = 1, quick: bool = False) -
         t_slip = float(log.wheels["t"].iloc[len(log.wheels) // 3])
         slipped = with_wheel_slip(log, t_slip, -0.02)
         slips.append(score(slipped, run_methods(slipped, methods)))
-    return {
-        "scenario": scenario,
-        "seeds": seeds,
-        "thesis_gyrodometry_pct": list(THESIS_GYRODOMETRY_PCT),
-        "scores": _summary(runs),
-        "with_slip": _summary(slips),
-    }
+    return json_safe(
+        {
+            "scenario": scenario,
+            "seeds": seeds,
+            "thesis_gyrodometry_pct": list(THESIS_GYRODOMETRY_PCT),
+            "scores": _summary(runs),
+            "with_slip": _summary(slips),
+        }
+    )
 
 
 @register("fusion-thesis-methods", "the thesis's five methods on experiments 1 and 2 (Table 3)")
 def thesis_methods_experiment(seed: int = 0, seeds: int = 1, quick: bool = False) -> dict:
     """Table 3's methods on the simulated experiments, Eq. 27 at the stops."""
     scenarios = {"experiment1": "exp1-y", "experiment2": "exp1-x" if quick else "exp2"}
-    out = {"seeds": seeds, "thesis": THESIS_TABLE3_PCT}
+    out = {
+        "seeds": seeds,
+        "thesis": {e: {m: list(r) for m, r in t.items()} for e, t in THESIS_TABLE3_PCT.items()},
+    }
     for exp, scenario in scenarios.items():
         runs = []
         for s in range(seed, seed + seeds):
             log = simulated_run(scenario, s)
             runs.append(score(log, run_methods(log)))
         out[exp] = {"scenario": scenario, "scores": _summary(runs)}
-    return out
+    return json_safe(out)
