@@ -69,3 +69,12 @@ def test_gyro_turns_on_an_ideal_gyro():
     assert d["integral_rad"] == pytest.approx(1.01 * angles + b * d["duration_s"], rel=1e-12)
     assert d["true_scale"] == pytest.approx(1.01, rel=1e-15)
     assert np.allclose(d["omega_rest"], b, rtol=1e-15)
+
+
+def test_physics_engine_squares_agree_with_the_twin():
+    """PyBullet (tyres, caster, torque limits) ends a square within a centimetre of the
+    kinematic twin, out of a metre of systematic return error."""
+    true = true_robot(E_D, E_B)
+    twin, _ = umbmark_runs(true, PIONEER_3DX, runs=1, slip=NO_SLIP)
+    physics, _ = umbmark_runs(true, PIONEER_3DX, runs=1, engine="pybullet")
+    assert np.hypot(*(physics[0] - twin[0])) < 0.01

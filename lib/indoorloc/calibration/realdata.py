@@ -36,16 +36,8 @@ MIN_STILL_S = 3.0
 STILL_SPEED_M_S = 1e-3
 STILL_YAW_RATE_RAD_S = 1e-3
 
-REAL_LOGS = {
-    "ucsd-20": ("ucsd_ece276a_encoders_imu", "ucsd", {"run": 20}),
-    "ucsd-21": ("ucsd_ece276a_encoders_imu", "ucsd", {"run": 21}),
-    "ucsd-23": ("ucsd_ece276a_encoders_imu", "ucsd", {"run": 23}),
-    "rl-test1": ("robot_localization_bags", "rosbag", {"bag": "test1.bag"}),
-    "rl-test2": ("robot_localization_bags", "rosbag", {"bag": "test2.bag"}),
-}
-"""Log name -> (dataset folder, importer, importer options)."""
-
-CITATIONS = {"ucsd": "ucsd276a", "rl": "moore2011rl"}
+REAL_LOGS = ("ucsd-20", "ucsd-21", "ucsd-23", "rl-test1", "rl-test2")
+"""The logs with a gyro, by their names in :data:`indoorloc.datasets.LOGS`."""
 
 
 def data_dir() -> Path | None:
@@ -60,16 +52,16 @@ def data_dir() -> Path | None:
 
 def load_real_log(name: str, root: Path | None = None) -> Log:
     """One of :data:`REAL_LOGS`, imported from ``root`` (default :func:`data_dir`)."""
+    from ..datasets import LOGS
     from ..logs.importers import run_importer
 
-    try:
-        folder, importer, options = REAL_LOGS[name]
-    except KeyError:
-        raise KeyError(f"no real log {name!r}; known: {', '.join(REAL_LOGS)}") from None
+    if name not in REAL_LOGS:
+        raise KeyError(f"no real log with a gyro {name!r}; known: {', '.join(REAL_LOGS)}")
+    recipe = LOGS[name]
     root = root or data_dir()
     if root is None:
         raise FileNotFoundError("no dataset directory: set INDOORLOC_DATA_DIR")
-    return run_importer(importer, root / folder, **options)
+    return run_importer(recipe.importer, root / recipe.dataset, **dict(recipe.options))
 
 
 def _moving(log: Log) -> tuple[np.ndarray, np.ndarray]:

@@ -9,6 +9,7 @@ the gyro's bias from 60 s at rest and its scale from four turns of two revolutio
 
 from __future__ import annotations
 
+import json
 import math
 from dataclasses import dataclass
 
@@ -34,6 +35,7 @@ from ..calibration.procedures import (
     protractor_turns,
     umbmark_runs,
 )
+from ..calibration.realdata import data_dir, real_gyro_bias
 from ..robot import PIONEER_3DX, DiffDriveParams
 from . import register
 
@@ -237,3 +239,14 @@ def gyro_calibration(seed: int = 0, seeds: int = 1, quick: bool = False) -> dict
             "fraction_within_0.02_deg_s": float(np.mean(np.array(errs) < target)),
         }
     return out
+
+
+@register("gyro-bias-real", "gyro bias in the still stretches of real robot logs (Sec. 4.3)")
+def gyro_bias_real(seed: int = 0, seeds: int = 1, quick: bool = False) -> dict:
+    root = data_dir()
+    if root is None:
+        raise FileNotFoundError(
+            "the real datasets are not here: set INDOORLOC_DATA_DIR to their directory"
+        )
+    table = real_gyro_bias(root)
+    return {"stretches": json.loads(table.to_json(orient="records"))}
