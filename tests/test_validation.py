@@ -400,3 +400,18 @@ def test_checks_added_for_the_real_logs(tmp_path):
     path = write_log(random_log(1), tmp_path / "log4")
     (path / "gyro.csv").write_bytes(b"\xef\xbb\xbf" + (path / "gyro.csv").read_bytes())
     assert validate(path)[0] == 0  # a byte-order mark is not part of the first column name
+
+
+def test_slow_turns_in_degrees_are_caught_by_the_other_stream(tmp_path):
+    """0.2 rad/s in deg/s (11.5) is a plausible rate; the odometry gives it away."""
+    log = random_log(3)
+    for frame, col in ((log.odometry, "omega"), (log.gyro, "omega_z")):
+        frame[col] = frame[col] * 0.13  # slow robot: |omega| <= 0.2 rad/s
+    assert validate(write_log(log, tmp_path / "slow"))[0] == 0
+    log.gyro["omega_z"] = np.degrees(log.gyro["omega_z"])
+    assert log.gyro["omega_z"].abs().max() < MAX_RATE_RAD_S
+    _, lines, _ = validate(write_log(log, tmp_path / "deg"))
+    hits = [p for p in lines if p.startswith("gyro.csv:") and ": omega_z: " in p]
+    assert hits and "times odometry.csv's omega" in hits[0] and "deg/s" in hits[0], lines
+    scale = float(hits[0].split(": omega_z: ")[1].split(" ")[0])
+    assert 40 < scale < 75  # 57.3, blurred by the gyro's noise on a slow robot

@@ -16,8 +16,8 @@ from ..robot import DiffDriveParams
 from .errors import LogFormatError, LogProblem
 from .schema import FORMAT_VERSION, STREAMS
 from .validate import (
+    check_across_streams,
     check_motion_present,
-    check_time_overlap,
     read_csv_checked,
     read_meta_checked,
 )
@@ -93,7 +93,7 @@ def check_log(path: str | Path) -> tuple[Log | None, list[LogProblem]]:
             streams[name] = frame
     present = {s for s in STREAMS if (path / STREAMS[s].file).exists()}
     problems += check_motion_present(present)
-    problems += check_time_overlap(streams)
+    problems += check_across_streams(streams)
     if "landmark_obs" in present:
         problems += _check_landmark_ids(streams)
     return Log(meta or {}, streams, path), problems

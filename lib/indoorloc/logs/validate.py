@@ -44,6 +44,10 @@ ROBOT_LENGTH_LIMITS_M = (0.01, 3.0)
 # start and stop streams seconds apart, never orders of magnitude.
 OVERLAP_SLACK_S = 10.0
 MAX_SPAN_RATIO = 10.0
+DEG_PER_RAD = 180.0 / math.pi
+DEG_RATIO_BAND = 3.0  # gyro/odometry rate scale within 57.3 / 3 .. 57.3 x 3: one is in deg/s
+MIN_RATE_PAIRS = 10  # odometry rows inside the gyro's time span needed to compare scales
+MIN_RATE_CORRELATION = 0.5  # below this the two rates share too little turning to compare
 
 
 def read_csv_checked(path: Path, stream: Stream) -> tuple[pd.DataFrame | None, list[LogProblem]]:
@@ -430,3 +434,49 @@ def check_time_overlap(streams: dict[str, pd.DataFrame]) -> list[LogProblem]:
                 )
             )
     return problems
+
+
+def check_rate_units(streams: dict[str, pd.DataFrame]) -> list[LogProblem]:
+    """Gyro and odometry yaw rates must agree in scale: a ratio near 57.3 means deg/s.
+
+    Catches degrees per second on a robot that never turns fast enough to exceed
+    :data:`MAX_RATE_RAD_S`. The scale is the least-squares slope of the gyro against
+    the odometry (noise and bias average out), compared only where the two are
+    correlated. Real pairs differ far less (robot_localization bags: Husky 0.99, the
+    skid-steering Jackal, whose wheels overstate its turns, 0.17).
+    """
+    g, o = streams.get("gyro"), streams.get("odometry")
+    if g is None or o is None or not {"t", "omega_z"} <= set(g) or not {"t", "omega"} <= set(o):
+        return []
+    tg, wg = g["t"].to_numpy(dtype=float), g["omega_z"].to_numpy(dtype=float)
+    to, wo = o["t"].to_numpy(dtype=float), o["omega"].to_numpy(dtype=float)
+    okg, oko = np.isfinite(tg) & np.isfinite(wg), np.isfinite(to) & np.isfinite(wo)
+    tg, wg, to, wo = tg[okg], wg[okg], to[oko], wo[oko]
+    if tg.size < 2 or to.size < 2 or (np.diff(tg) <= 0).any():
+        return []  # too short, or times already reported
+    inside = (to >= tg[0]) & (to <= tg[-1])
+    if inside.sum() < MIN_RATE_PAIRS:
+        return []
+    x, y = wo[inside], np.interp(to[inside], tg, wg)
+    if x.std() == 0 or y.std() == 0 or np.corrcoef(x, y)[0, 1] < MIN_RATE_CORRELATION:
+        return []
+    slope = float(np.dot(x, y) / np.dot(x, x))
+    for name, col, r in (("gyro", "omega_z", slope), ("odometry", "omega", 1.0 / slope)):
+        if DEG_PER_RAD / DEG_RATIO_BAND < r < DEG_PER_RAD * DEG_RATIO_BAND:
+            other = "odometry.csv's omega" if name == "gyro" else "gyro.csv's omega_z"
+            w = np.abs(streams[name][col].to_numpy(dtype=float))
+            return [
+                LogProblem(
+                    STREAMS[name].file,
+                    int(np.nanargmax(w)) + 2,
+                    col,
+                    f"{r:.3g} times {other} (least-squares scale): is it in deg/s? "
+                    "It must be in rad/s",
+                )
+            ]
+    return []
+
+
+def check_across_streams(streams: dict[str, pd.DataFrame]) -> list[LogProblem]:
+    """Checks that need more than one stream: time overlap and rate units."""
+    return check_time_overlap(streams) + check_rate_units(streams)
