@@ -82,6 +82,11 @@ PROTRACTOR_STD_RAD = math.radians(1.0)
 """Reading error of a plastic protractor."""
 
 
+STILL_SPEED_M_S = 0.002
+"""Wheel speed below which the robot counts as standing still: far below any driven
+speed, above the encoder jitter of a parked robot in the physics engine."""
+
+
 def thesis_calibration(log: Log, seed: int = 0) -> Calibration:
     """epsilon from ten protractor turns of the same true robot; gyro bias from the log."""
     from ..calibration.procedures import protractor_turns
@@ -99,9 +104,15 @@ def thesis_calibration(log: Log, seed: int = 0) -> Calibration:
 def gyro_bias_calibration(log: Log) -> Calibration:
     """The gyro's mean while the wheels stand still (thesis Sec. 4.3), as a calibration."""
     w = log.wheels
-    moving = np.concatenate(
-        [[True], (np.diff(w["ticks_left"]) != 0) | (np.diff(w["ticks_right"]) != 0)]
-    )
+    dt = np.diff(w["t"].to_numpy(dtype=float))
+    wheel_speed = [
+        np.abs(np.diff(w[c].to_numpy(dtype=float))) * m / dt
+        for c, m in (
+            ("ticks_left", log.robot.metres_per_tick_left),
+            ("ticks_right", log.robot.metres_per_tick_right),
+        )
+    ]
+    moving = np.concatenate([[True], np.maximum(*wheel_speed) > STILL_SPEED_M_S])
     g = log.gyro
     still = stationary_mask(g["t"], w["t"], moving)
     if still.sum() < 2:
