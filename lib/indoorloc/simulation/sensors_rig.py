@@ -194,9 +194,14 @@ def due_steps(k_first: int, k_last: int, rate_hz: float, physics_rate_hz: float)
         return np.concatenate([[0], due_steps(1, k_last, rate_hz, physics_rate_hz)])
     # The pattern repeats every `period` steps: cache it per phase (one control period
     # asks the same question over and over).
-    period = Fraction(rate_hz / physics_rate_hz).limit_denominator(1_000_000).denominator
+    period = _pattern_period(rate_hz, physics_rate_hz)
     offsets = _due_offsets(k_first % period, k_last - k_first + 1, rate_hz, physics_rate_hz)
     return k_first + offsets
+
+
+@lru_cache(maxsize=64)
+def _pattern_period(rate_hz: float, physics_rate_hz: float) -> int:
+    return Fraction(rate_hz / physics_rate_hz).limit_denominator(1_000_000).denominator
 
 
 @lru_cache(maxsize=4096)
