@@ -105,13 +105,31 @@ def test_sampled_loop_with_all_p3dx_limits_converges_and_respects_them():
         assert run.v_m_s[-1] == 0.0 and run.omega_rad_s[-1] == 0.0
 
 
-def test_full_speed_sampled_loop_also_converges():
-    """At the P3-DX's 1.2 m/s the acceleration limit makes the robot lag the law."""
+def v_where_the_law_acts(run):
+    """V at the samples farther from the goal than its tolerance (inside it the robot
+    turns on the spot and the bearing of a goal millimetres away means nothing)."""
+    far = np.hypot(*(run.poses[:, :2] - run.goal[:2]).T) >= run.params.goal_tolerance_m
+    return run.lyapunov[far]
+
+
+def test_full_speed_sampled_loop_converges_and_v_never_rises():
+    """At the P3-DX's 1.2 m/s, with braking planned at half the acceleration limit."""
     params = ControllerParams(cruise_speed_m_s=None)
     for start, goal in PAIRS:
         run = simulate_discrete(start, goal, params)
         assert run.final_distance_m < DIST_TOL_M
         assert abs(run.final_heading_error_rad) < HEADING_TOL_RAD
+        assert np.all(np.diff(v_where_the_law_acts(run)) <= 0.0)
+
+
+def test_braking_at_the_full_acceleration_limit_overshoots_the_goal():
+    """The ramp lags the command by up to a period: planned at 100 % of the limit the
+    robot passes the goal by millimetres at least once in 36 legs, the bearing flips
+    and V jumps by about pi^2 / 2."""
+    params = ControllerParams(cruise_speed_m_s=None, braking_fraction=1.0)
+    jumps = [np.max(np.diff(v_where_the_law_acts(simulate_discrete(s, g, params))))
+             for s, g in PAIRS]  # fmt: skip
+    assert max(jumps) > 1.0
 
 
 def test_goal_behind_is_reached_by_backing_up_in_a_straight_line():
@@ -231,7 +249,14 @@ def test_within_tolerance_the_command_is_zero_and_outside_the_law_resumes():
 
 
 @pytest.mark.parametrize(
-    "field, value", [("k1", 0.0), ("k3", -1.0), ("goal_tolerance_m", 0.0), ("cruise_speed_m_s", 0)]
+    "field, value",
+    [
+        ("k1", 0.0),
+        ("k3", -1.0),
+        ("goal_tolerance_m", 0.0),
+        ("cruise_speed_m_s", 0),
+        ("braking_fraction", 1.5),
+    ],
 )
 def test_bad_parameters_name_the_field(field, value):
     with pytest.raises(ValueError, match=field):

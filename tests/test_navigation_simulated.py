@@ -58,16 +58,17 @@ def test_the_loop_closes_through_the_estimate_never_the_truth(ekf_run):
     assert {"wheels", "gyro", "beacon"} <= est.streams
     for arr, err in zip(run.arrivals, run.arrival_errors_m(), strict=True):
         wp = mission.waypoints[arr.index]
-        # The controller put the *estimate* on the waypoint ...
+        # The controller put the *estimate* on the waypoint (inside the tolerance, or
+        # its hysteresis band of three tolerances once in position) ...
         est = arr.pose_reached
-        assert np.hypot(est[0] - wp.x_m, est[1] - wp.y_m) < PARAMS.goal_tolerance_m
+        assert np.hypot(est[0] - wp.x_m, est[1] - wp.y_m) < 3 * PARAMS.goal_tolerance_m
         assert abs(angle_diff(est[2], wp.theta_rad)) < PARAMS.heading_tolerance_rad
         # ... so, at rest, the truth misses it by the estimation error plus what the
         # estimate moved while braking (beacon fixes), no more.
         k = np.searchsorted(run.t_s, arr.t_rest_s)
         miss = np.hypot(run.true_poses[k, 0] - wp.x_m, run.true_poses[k, 1] - wp.y_m)
         moved = np.hypot(*(arr.pose_rest[:2] - est[:2]))
-        assert miss <= err + moved + PARAMS.goal_tolerance_m
+        assert miss <= err + moved + 3 * PARAMS.goal_tolerance_m
 
 
 def test_within_2_m_of_the_projector_the_ekf_mission_ends_within_thesis_accuracy(ekf_run):

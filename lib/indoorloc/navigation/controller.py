@@ -74,8 +74,12 @@ class ControllerParams:
     """Drive a leg backwards when that starts at a lower V (the thesis's +/-90 deg rule)."""
     cruise_speed_m_s: float | None = 0.1
     """Top forward speed on a leg (thesis Sec. 4.9.3: 0.1 m/s); None = the robot's limit."""
+    braking_fraction: float = 0.5
+    """Plan the braking before a goal at this fraction of the acceleration limit. At 1 the
+    ramp's lag of a control period lets the robot pass the goal by millimetres."""
     goal_tolerance_m: float = 0.005
-    """A leg is done within this distance of the goal ..."""
+    """A leg is done within this distance of the goal (then the robot only turns on the
+    spot, until it is three times as far again) ..."""
     heading_tolerance_rad: float = math.radians(1.0)
     """... and this heading error (the tests ask for 1 cm and 2 deg)."""
 
@@ -83,6 +87,10 @@ class ControllerParams:
         for name in ("k1", "k2", "k3", "goal_tolerance_m", "heading_tolerance_rad"):
             if not getattr(self, name) > 0:
                 raise ValueError(f"ControllerParams.{name} must be > 0, got {getattr(self, name)}")
+        if not 0 < self.braking_fraction <= 1:
+            raise ValueError(
+                f"ControllerParams.braking_fraction must be in (0, 1], got {self.braking_fraction}"
+            )
         if self.cruise_speed_m_s is not None and not self.cruise_speed_m_s > 0:
             raise ValueError("ControllerParams.cruise_speed_m_s must be > 0 or None")
 
@@ -141,9 +149,9 @@ def speed_limits(
 
     The cruise speed capped by the robot's limits and, given the distance ``rho_m``, by
     the speed from which the robot can still brake to rest at the goal,
-    ``sqrt(2 a_max rho)``. That cap is one more common scale (:func:`saturate`), so the
-    path and the decrease of V are kept; without it a robot at 1.2 m/s would need
-    2.4 m (at 0.3 m/s^2) to stop and overshoot.
+    ``sqrt(2 f a_max rho)`` with ``f = braking_fraction``. That cap is one more common
+    scale (:func:`saturate`), so the path and the decrease of V are kept; without it a
+    robot at 1.2 m/s would need 2.4 m (at 0.3 m/s^2) to stop and overshoot.
 
     The turn rate is capped at ``alpha_max / (k1 + k2)``: near the goal the law's
     ``omega ~ (k1 + k2) gamma`` changes at about ``(k1 + k2) omega``, and a command that
@@ -155,7 +163,8 @@ def speed_limits(
     if params.cruise_speed_m_s is not None:
         v_max = min(v_max, params.cruise_speed_m_s)
     if rho_m is not None:
-        v_max = min(v_max, math.sqrt(2.0 * robot.max_accel_m_s2 * rho_m))
+        decel = params.braking_fraction * robot.max_accel_m_s2
+        v_max = min(v_max, math.sqrt(2.0 * decel * rho_m))
     omega_max = min(robot.max_yaw_rate_rad_s, robot.max_yaw_accel_rad_s2 / (params.k1 + params.k2))
     return v_max, omega_max
 
@@ -220,9 +229,10 @@ class GoToPose:
 
     The reverse/forward branch is latched at the first call of :meth:`command`. Within
     ``goal_tolerance_m`` of the goal's position the robot only turns on the spot to the
-    goal heading; within both tolerances the command is zero and :attr:`done` is true; the law takes
-    over again if the robot, still braking, leaves the tolerance. A leg is over when
-    the controller is done *and* the robot is at rest (the caller knows its speeds).
+    goal heading (until it is three tolerances away again); in position and within the
+    heading tolerance the command is zero and :attr:`done` is true. A caller ends the
+    leg when the controller is done and the robot is at rest (:class:`.MissionRunner`
+    latches that).
     """
 
     def __init__(self, goal, params: ControllerParams | None = None, robot=PIONEER_3DX):
@@ -233,28 +243,27 @@ class GoToPose:
         self.robot = robot
         self.reverse: bool | None = None
         self.done = False
-
-    def reached(self, pose) -> bool:
-        rho, _, _ = polar_errors(pose, self.goal)
-        return (
-            rho < self.params.goal_tolerance_m
-            and abs(heading_error(pose, self.goal)) < self.params.heading_tolerance_rad
-        )
+        self._in_position = False
 
     def command(self, pose) -> tuple[float, float]:
         """Saturated law at ``pose`` (no acceleration limit: see :class:`VelocityLimiter`)."""
         if self.reverse is None:
             self.reverse = choose_branch(pose, self.goal, self.params)
-        self.done = self.reached(pose)
+        rho, gamma, delta = polar_errors(pose, self.goal)
+        # Hysteresis: in position below the tolerance, out again only beyond three times
+        # it, so that an estimate hovering at the boundary cannot flip between modes.
+        tol = self.params.goal_tolerance_m
+        self._in_position = rho < (3.0 * tol if self._in_position else tol)
+        heading_err = heading_error(pose, self.goal)
+        self.done = self._in_position and abs(heading_err) < self.params.heading_tolerance_rad
         if self.done:
             return 0.0, 0.0
-        rho, gamma, delta = polar_errors(pose, self.goal)
-        if rho < self.params.goal_tolerance_m:
+        if self._in_position:
             # In position: the bearing of a goal a few millimetres away is noise (a pose
             # estimate jitters by that much), so take the rho = 0 convention of
             # polar_errors: v = 0, turn on the spot with omega = (k1 + k2) gamma.
             # (The same in either branch: turning both headings by pi keeps their difference.)
-            errs = (0.0, -heading_error(pose, self.goal), 0.0)
+            errs = (0.0, -heading_err, 0.0)
         else:
             errs = branch_errors(rho, gamma, delta, self.reverse)
         v, omega = aicardi_law(*errs, self.params)
