@@ -8,8 +8,10 @@ from __future__ import annotations
 import math
 import subprocess
 import sys
+from pathlib import Path
 
 import numpy as np
+import pandas as pd
 import pytest
 
 from indoorloc.robot import PIONEER_3DX
@@ -120,3 +122,23 @@ def test_pybullet_says_nothing_on_stdout_or_stderr():
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, timeout=120)
     assert out.returncode == 0
     assert out.stdout == b"" and out.stderr == b""
+
+
+def test_cli_pybullet_log_is_repeatable_and_matches_the_committed_sample(cli, tmp_path):
+    """Same scenario and seed: byte-identical files; the sample in data/ is one of them."""
+    runs = []
+    for tag in ("one", "two"):
+        out = tmp_path / tag
+        code, _, err = cli("simulate", "--scenario", "demo", "--engine", "pybullet", "--out", out)
+        assert code == 0 and err == ""
+        runs.append({p.name: p.read_bytes() for p in sorted(out.iterdir())})
+    assert runs[0] == runs[1]
+    sample = Path(__file__).resolve().parents[1] / "data" / "demo_pybullet_seed0"
+    committed = {p.name: p.read_bytes() for p in sorted(sample.iterdir())}
+    assert committed.keys() == runs[0].keys()
+    # physics engines may round differently on other machines: compare the numbers
+    for name in committed:
+        if name.endswith(".csv"):
+            a = pd.read_csv(sample / name).to_numpy(float)
+            b = pd.read_csv(tmp_path / "one" / name).to_numpy(float)
+            assert a.shape == b.shape and np.allclose(a, b, rtol=0, atol=1e-6), name
