@@ -13,6 +13,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from scipy.stats import chi2
 
+from indoorloc.evaluation import associate, nees
 from indoorloc.experiments.consistent_filter import MatchedConfig, matched_log
 from indoorloc.fusion import localize, make
 from indoorloc.fusion.batch import run_logs
@@ -24,7 +25,6 @@ from indoorloc.fusion.ekf import (
     beacon_model,
     calibrate_mount_yaw,
     landmark_model,
-    nees,
     unicycle_step,
 )
 from indoorloc.geometry import angle_diff
@@ -129,7 +129,7 @@ def _nees_runs(logs, out):
             "cov_tt": (2, 2),
         }.items():
             est[name] = P[:, j, k]
-        rows.append(nees(est, gt))
+        rows.append(nees(associate(gt, est)))
     return np.array(rows)
 
 
@@ -241,3 +241,22 @@ def test_unknown_landmark_warns_and_is_skipped():
     est = EKF(log.robot, log.meta, EKFParams(), landmarks=log.landmarks.iloc[:2])
     with pytest.warns(RuntimeWarning, match="not in the map"):
         localize(log, est)
+
+
+def test_coloured_ekf_learns_an_unknown_heading_offset():
+    """The detector sits 10 deg off its nominal yaw: the plain EKF believes the fixes,
+    the coloured one carries the offset as a state and finds it."""
+    yaw = math.radians(10.0)
+    log = matched_log(np.random.default_rng(13), replace(STOPS, beacon_mount=(-0.1, 0.0, yaw)))
+    nominal = {
+        **log.meta,
+        "sensors": {"northstar": {"mount": {"x_m": -0.1, "y_m": 0.0, "theta_rad": 0.0}}},
+    }
+    blind = Log(nominal, log.streams)
+    plain = make("ekf", blind)
+    coloured = make("ekf_coloured", blind)
+    _, dth_plain = _errors(localize(blind, plain), log.ground_truth)
+    _, dth_col = _errors(localize(blind, coloured), log.ground_truth)
+    off, sd = coloured.beacon_errors[3], math.sqrt(coloured.P[-1, -1])
+    assert abs(off - yaw) < max(3 * sd, math.radians(1.0))
+    assert np.sqrt(np.mean(dth_col**2)) < 0.5 * np.sqrt(np.mean(dth_plain**2))

@@ -8,9 +8,9 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
+from indoorloc.evaluation import associate, nees
 from indoorloc.experiments.consistent_filter import MatchedConfig, matched_log
 from indoorloc.fusion import localize, make
-from indoorloc.fusion.ekf import nees
 from indoorloc.fusion.ukf import UKF, _state_mean
 from indoorloc.geometry import angle_diff
 from indoorloc.logs import Log
@@ -48,7 +48,7 @@ def test_ukf_is_consistent_and_wraps_its_angles(runs):
     dth = angle_diff(out.theta.to_numpy(), np.interp(out.t, gt.t, np.unwrap(gt.theta)))
     assert np.abs(dth).max() < math.radians(5.0)  # no 2 pi glitch at the cut
     assert np.all((out.theta >= -math.pi) & (out.theta < math.pi))
-    assert 1.5 < nees(out, gt).mean() < 4.5  # one run: a loose band around 3
+    assert 1.5 < nees(associate(gt, out)).mean() < 4.5  # one run: a loose band around 3
     nis = ukf.nis_frame()
     lm = nis[(nis.stream == "landmark_obs") & nis.accepted].nis
     assert abs(lm.mean() - 2.0) < 4 * math.sqrt(4.0 / len(lm))

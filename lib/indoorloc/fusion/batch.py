@@ -23,7 +23,7 @@ from ..geometry import wrap_angle
 from ..logs import Log
 from ..robot import PIONEER_3DX, DiffDriveParams
 from .base import start_pose
-from .ekf import EKFParams, _chi2_gates, sensor_mount
+from .ekf import EKFParams, _chi2_gates, sensor_mount, sensor_param
 
 __all__ = ["BatchEKF", "run_logs"]
 
@@ -210,6 +210,8 @@ def run_logs(
     if any("landmark_obs" in lg.streams for lg in logs):
         raise ValueError("run_logs covers wheels, odometry, gyro and beacon only (no landmarks)")
     lg0 = logs[0]
+    if sensor_param(lg0.meta, "beacon", "latency_s", 0.0) > 0:
+        raise ValueError("run_logs has no delayed-fix compensation; use EKF for logs with latency")
     robot = lg0.robot or PIONEER_3DX
     params = params or EKFParams()
     ekf = BatchEKF(len(logs), robot, lg0.meta, params)

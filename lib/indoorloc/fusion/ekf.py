@@ -35,9 +35,11 @@ tests check that the two agree.
 
 from __future__ import annotations
 
+import bisect
 import math
 import warnings
-from dataclasses import dataclass, replace
+from collections import deque
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 import pandas as pd
@@ -49,16 +51,18 @@ from .base import Estimator, register_method
 
 __all__ = [
     "EKF",
+    "BeaconErrorParams",
     "BeaconNoise",
+    "ColouredBeaconEKF",
     "EKFParams",
     "FilterpyEKF",
     "GyroScaleParams",
     "beacon_model",
     "calibrate_mount_yaw",
     "landmark_model",
-    "nees",
     "process_noise",
     "sensor_mount",
+    "sensor_param",
     "unicycle_step",
 ]
 
@@ -74,6 +78,16 @@ TWO_PI = 2.0 * math.pi
 def _wrap(a: float) -> float:
     # math on one float is ~20x cheaper than geometry.wrap_angle's numpy round trip
     return (a + math.pi) % TWO_PI - math.pi
+
+
+def sensor_param(meta: dict, stream: str, key: str, default):
+    """``[sensors.<name>.params] key`` of the sensor behind ``stream``, else ``default``."""
+    sensors = (meta or {}).get("sensors", {})
+    for name in SENSOR_NAMES.get(stream, (stream,)):
+        params = sensors.get(name, {}).get("params", {})
+        if key in params:
+            return params[key]
+    return default
 
 
 def sensor_mount(meta: dict, stream: str) -> tuple[float, float, float]:
@@ -153,14 +167,17 @@ class EKFParams:
     landmark_bearing_std_rad: float = math.radians(2.0)
     gate_prob: float = 0.999
     """Chi-square gate: accept an innovation inside this quantile for its dof."""
-    flip_axis_rad: float = math.pi / 2
-    """Northstar's sign flip reflects the heading about the thesis's zero (+y, Sec. 4.7.2):
-    theta -> 2 * axis - theta."""
+    flip_axis_rad: float = 0.0
+    """Northstar measures its heading in its own room frame (x from spot 1 to spot 2) and
+    its sign error (Sec. 4.7.2) negates it there: theta -> 2 * axis - theta, axis 0."""
     flip_half_turn: bool = True
     """Also test theta + pi (a detector that swaps its two spots)."""
     reacquire_after: int = 10
     """After this many consecutive gated-out beacon fixes the filter is lost (kidnapped):
     reset the pose to the next fix."""
+    beacon_latency_s: float | None = None
+    """Age of a beacon fix when it is stamped (Northstar: up to 100 ms); None reads
+    ``[sensors.<beacon>.params] latency_s`` from meta.toml, else 0."""
     use_beacon_heading: bool = True
     """False: beacon fixes update position only (used to calibrate a mounting yaw)."""
 
@@ -279,6 +296,10 @@ class EKF(Estimator):
         self.params = params or EKFParams()
         self.landmarks = _landmark_map(landmarks)
         self.beacon_mount = sensor_mount(self.meta, "beacon")
+        lat = self.params.beacon_latency_s
+        self.beacon_latency_s = (
+            sensor_param(self.meta, "beacon", "latency_s", 0.0) if lat is None else lat
+        )
         self.landmark_mount = sensor_mount(self.meta, "landmark_obs")
         self._gates = _chi2_gates(self.params.gate_prob)
         self.nis_log: list[tuple[float, str, float, int, bool]] = []
@@ -312,6 +333,11 @@ class EKF(Estimator):
         self._t_wheels: float | None = None
         self._ticks: tuple[float, float] | None = None
         self._rejects = 0
+        # dead-reckoned track (t, x, y, theta) for delayed fixes; kept only with a latency
+        self._odo = [float(t_s), x, y, _wrap(th)]
+        self._track: deque | None = (
+            deque([tuple(self._odo)], maxlen=512) if self.beacon_latency_s > 0 else None
+        )
         self.nis_log.clear()
         self.flips = self.resets = 0
 
@@ -405,6 +431,12 @@ class EKF(Estimator):
             q_th = p.wheel_heading_var_rad2_per_m * abs(dP) + (
                 p.wheel_heading_var_rad2_per_rad * abs(w * dt)
             )
+        if self._track is not None:
+            dth = (w - self._x[3]) * dt if gyro else w * dt
+            _, ox, oy, oth = self._odo
+            m = oth + 0.5 * dth
+            self._odo = [t_s, ox + dP * math.cos(m), oy + dP * math.sin(m), oth + dth]
+            self._track.append(tuple(self._odo))
         self._predict(dt, dP, w, gyro, q_th)
 
     def _predict(self, dt: float, dP: float, w: float, gyro: bool, q_th: float) -> None:
@@ -488,13 +520,14 @@ class EKF(Estimator):
         self._advance(t_s)
         p = self.params
         (px, py, pth), H = beacon_model(self._x, self.beacon_mount)
+        px, py, pth, H = self._beacon_errors(px, py, pth, H)
         if "var_x" in d:
             R = np.diag([float(d["var_x"]), float(d["var_y"]), float(d["var_theta"])])
         else:
             sxy, sth = p.beacon.std(px, py)
             R = np.diag([sxy * sxy, sxy * sxy, sth * sth])
-        zx, zy = float(d["x"]), float(d["y"])
-        r_th, ambiguous = self._heading_residual(float(d["theta"]), pth, R[2, 2])
+        zx, zy, dth = self._delayed_fix_shift(t_s, float(d["x"]), float(d["y"]), pth)
+        r_th, ambiguous = self._heading_residual(float(d["theta"]), pth - dth, R[2, 2])
         if ambiguous or not p.use_beacon_heading:
             ok = self._update(t_s, "beacon", np.array([zx - px, zy - py]), H[:2], R[:2, :2])
         else:
@@ -506,6 +539,44 @@ class EKF(Estimator):
         if self._rejects >= p.reacquire_after:
             self._reset_to_fix(zx, zy, float(d["theta"]), R)
         return False
+
+    def _beacon_errors(self, px, py, pth, H):
+        """Add modelled beacon errors to the prediction (none here; see ColouredBeaconEKF)."""
+        return px, py, pth, H
+
+    def _delayed_fix_shift(self, t_s: float, zx: float, zy: float, pred_th: float):
+        """Carry a fix taken ``beacon_latency_s`` ago forward to ``t_s``.
+
+        The sensor has since moved by what dead reckoning says it moved (the track of
+        prediction increments, free of update jumps); that motion, seen from the mounted
+        sensor and turned by the predicted heading, is added to the fix. Returns the
+        shifted (x, y) and the sensor's turn since the fix (to compare the fix's heading
+        with the heading predicted *then*). An approximation to re-running the filter
+        from the fix's time, exact for the mean when the increments are.
+        """
+        if self._track is None:
+            return zx, zy, 0.0
+        t_m = t_s - self.beacon_latency_s
+        tr = self._track
+        i = bisect.bisect_left(tr, (t_m,))
+        a = tr[max(0, min(i, len(tr) - 1) - 1)] if i else tr[0]
+        b = tr[min(i, len(tr) - 1)]
+        f = 0.0 if b[0] <= a[0] else min(1.0, max(0.0, (t_m - a[0]) / (b[0] - a[0])))
+        then = (a[1] + f * (b[1] - a[1]), a[2] + f * (b[2] - a[2]), a[3] + f * (b[3] - a[3]))
+        _, nx, ny, nth = self._odo
+        # base motion in the base frame at the fix, then as seen by the mounted sensor
+        c, s = math.cos(then[2]), math.sin(then[2])
+        bx = c * (nx - then[0]) + s * (ny - then[1])
+        by = -s * (nx - then[0]) + c * (ny - then[1])
+        dth = nth - then[2]
+        mx, my, mt = self.beacon_mount
+        cd, sd = math.cos(dth), math.sin(dth)
+        sx, sy = bx + cd * mx - sd * my - mx, by + sd * mx + cd * my - my  # in base axes
+        cm, sm = math.cos(-mt), math.sin(-mt)
+        sx, sy = cm * sx - sm * sy, sm * sx + cm * sy  # in sensor axes
+        th_m = pred_th - dth  # sensor heading at the fix
+        c, s = math.cos(th_m), math.sin(th_m)
+        return zx + c * sx - s * sy, zy + s * sx + c * sy, dth
 
     def _heading_residual(self, z_th: float, pred_th: float, r_th: float):
         """Residual of the heading hypothesis nearest the prediction, and whether it is ambiguous.
@@ -639,12 +710,15 @@ class FilterpyEKF(EKF):
         super().__init__(robot, meta, params, landmarks)
 
     def start(self, t_s: float, pose0, cov0=None) -> None:
+        self.kf.x = np.zeros(self.n_state)
+        self.kf.P = np.eye(self.n_state)
         super().start(t_s, pose0, cov0)
+        P = np.array(self.kf.P)
+        P[4:, :] = 0.0
+        P[:, 4:] = 0.0
         if self.scale:
-            P = np.zeros((5, 5))
-            P[:4, :4] = self.kf.P[:4, :4]
             P[4, 4] = self.scale.std**2
-            self.kf.P = P
+        self.kf.P = P
 
     # state and covariance live in the filterpy object
     @property
@@ -671,13 +745,21 @@ class FilterpyEKF(EKF):
 
     def _predict(self, dt: float, dP: float, w: float, gyro: bool, q_th: float) -> None:
         tau = self.scale.time_constant_s if self.scale else None
-        x_new, F, g_th = unicycle_step(self.kf.x, dt, dP, w, gyro, tau)
-        Q = process_noise(self.params, self.kf.x, x_new, dt, dP, q_th, g_th)
+        nk = 5 if self.scale else 4  # the kinematic states; any further ones are sensor errors
+        x = self.kf.x
+        xk, Fk, gk = unicycle_step(x[:nk], dt, dP, w, gyro, tau)
+        F, g_th, x_new = np.eye(self.n_state), np.zeros(self.n_state), x.copy()
+        F[:nk, :nk], g_th[:nk], x_new[:nk] = Fk, gk, xk
+        Q = process_noise(self.params, x, x_new, dt, dP, q_th, g_th)
         if self.scale:
             phi = F[4, 4]
             Q[4, 4] += self.scale.std**2 * (1.0 - phi * phi)
+        self._error_states_predict(x_new, F, Q, dt, dP)
         self.kf.F, self.kf.Q = F, Q
         self.kf.predict(u=x_new)
+
+    def _error_states_predict(self, x_new, F, Q, dt: float, dP: float) -> None:
+        """Dynamics of extra sensor-error states (none here)."""
 
     def _zero_rate_update(self, t_s: float, w_rad_s: float) -> None:
         H = np.zeros((1, self.n_state))
@@ -688,7 +770,7 @@ class FilterpyEKF(EKF):
         if R is None:
             R = np.array([[self.params.gyro_sample_std_rad_s**2]])
         Hn = np.zeros((len(innov), self.n_state))
-        Hn[:, :4] = H
+        Hn[:, : H.shape[1]] = H
         S = Hn @ self.kf.P @ Hn.T + R
         nis = float(innov @ np.linalg.solve(S, innov))
         dof = len(innov)
@@ -703,31 +785,119 @@ class FilterpyEKF(EKF):
         return True
 
 
-def nees(estimate: pd.DataFrame, ground_truth: pd.DataFrame) -> np.ndarray:
-    """Normalised estimation error squared e^T P^-1 e of each estimate row (3 dof).
+@dataclass(frozen=True)
+class BeaconErrorParams:
+    """Northstar's slowly varying errors as states (coloured measurement noise).
 
-    ``estimate`` is :func:`~indoorloc.fusion.base.localize`'s frame; the truth is
-    interpolated to its times (heading unwrapped first). For a consistent filter NEES
-    averages 3 (Bar-Shalom et al. 2001, Sec. 5.4).
+    The thesis's Northstar figures (Sec. 4.7) are errors *after* a 20-point average:
+    they do not average away, so they are systematic at a place (ceiling relief,
+    projector tilt) and, in heading, partly a constant offset (the detector's yaw in its
+    housing). Treating such fixes as independent makes a filter overconfident; carrying
+    the errors as states (Bar-Shalom et al. 2001, Sec. 8.3: coloured noise by state
+    augmentation) keeps it honest.
     """
-    t = ground_truth["t"].to_numpy(dtype=float)
-    tq = estimate["t"].to_numpy(dtype=float)
-    gx = np.interp(tq, t, ground_truth["x"].to_numpy(dtype=float))
-    gy = np.interp(tq, t, ground_truth["y"].to_numpy(dtype=float))
-    gth = np.interp(tq, t, np.unwrap(ground_truth["theta"].to_numpy(dtype=float)))
-    e = np.column_stack(
-        [
-            estimate["x"].to_numpy() - gx,
-            estimate["y"].to_numpy() - gy,
-            angle_diff(estimate["theta"].to_numpy(), gth),
-        ]
-    )
-    c = estimate
-    P = np.empty((len(c), 3, 3))
-    P[:, 0, 0], P[:, 0, 1], P[:, 0, 2] = c["cov_xx"], c["cov_xy"], c["cov_xt"]
-    P[:, 1, 1], P[:, 1, 2], P[:, 2, 2] = c["cov_yy"], c["cov_yt"], c["cov_tt"]
-    P[:, 1, 0], P[:, 2, 0], P[:, 2, 1] = P[:, 0, 1], P[:, 0, 2], P[:, 1, 2]
-    return np.einsum("ni,ni->n", e, np.linalg.solve(P, e[:, :, None])[:, :, 0])
+
+    xy: BeaconNoise = field(default_factory=BeaconNoise)
+    """Total error std against distance, when the log reports no variances (thesis)."""
+    corr_length_m: float = 0.5
+    """Travel over which the slowly varying error decorrelates (the ceiling's relief as
+    the detector sees it changes; a choice: the thesis gives none)."""
+    white_frac: float = 0.1
+    """Share of a fix's error variance that is new in every frame; the rest is the slow
+    part. The simulator's fixes have a lag-one error correlation of 0.93 at 10 Hz."""
+    theta_offset_std_rad: float = math.radians(5.0)
+    """Prior on the constant heading offset (thesis: 2-5 deg heading error near home)."""
+    theta_offset_rw_rad2_s: float = 1e-8
+
+
+@register_method("ekf_coloured")
+class ColouredBeaconEKF(FilterpyEKF):
+    """:class:`FilterpyEKF` plus four beacon-error states: (ex, ey, etheta) slow errors
+    and a constant heading offset.
+
+    The slow errors are first-order Gauss-Markov in distance travelled,
+    ``phi = exp(-|dP| / corr_length_m)``, with a spread that follows the sensor: each
+    fix's reported variance (or :class:`BeaconNoise`) times ``1 - white_frac``; when the
+    spread changes, the error state is rescaled with it (a scaled Gauss-Markov process).
+    The heading offset is the in-filter alternative to :func:`calibrate_mount_yaw`.
+    """
+
+    def __init__(self, robot=None, meta=None, params=None, landmarks=None, scale=None,
+                 errors: BeaconErrorParams | None = None):  # fmt: skip
+        self.errors = errors or BeaconErrorParams()
+        super().__init__(robot, meta, params, landmarks, scale)
+        self.i_err = self.n_state
+        self.n_state += 4
+        self.kf = _StatePassingEKF(self.n_state, 1)
+        self.kf.x = np.zeros(self.n_state)
+
+    def start(self, t_s: float, pose0, cov0=None) -> None:
+        super().start(t_s, pose0, cov0)
+        e, i = self.errors, self.i_err
+        sxy, sth = e.xy.std(*sensor_xy(self._x, self.beacon_mount))
+        slow = math.sqrt(1.0 - e.white_frac)
+        self._slow_std = (slow * sxy, slow * sth)
+        P = np.array(self.kf.P)
+        P[i:, :] = 0.0
+        P[:, i:] = 0.0
+        P[i, i] = P[i + 1, i + 1] = self._slow_std[0] ** 2
+        P[i + 2, i + 2] = self._slow_std[1] ** 2
+        P[i + 3, i + 3] = e.theta_offset_std_rad**2
+        self.kf.P = P
+
+    @property
+    def beacon_errors(self) -> np.ndarray:
+        """Current estimate of the beacon's (ex_m, ey_m, etheta_rad, theta_offset_rad)."""
+        return self.kf.x[self.i_err :].copy()
+
+    def _error_states_predict(self, x_new, F, Q, dt: float, dP: float) -> None:
+        e, i = self.errors, self.i_err
+        phi = math.exp(-abs(dP) / e.corr_length_m)
+        sxy, sth = self._slow_std
+        F[i, i] = F[i + 1, i + 1] = F[i + 2, i + 2] = phi
+        x_new[i : i + 3] *= phi
+        Q[i, i] = Q[i + 1, i + 1] = sxy**2 * (1.0 - phi * phi)
+        Q[i + 2, i + 2] = sth**2 * (1.0 - phi * phi)
+        Q[i + 3, i + 3] = e.theta_offset_rw_rad2_s * dt
+
+    def _rescale(self, sxy: float, sth: float) -> None:
+        """The slow error's spread changed: rescale its states (x and the rows of P)."""
+        i, (oxy, oth) = self.i_err, self._slow_std
+        r = np.ones(self.n_state)
+        r[i : i + 2] = sxy / oxy if oxy > 0 else 1.0
+        r[i + 2] = sth / oth if oth > 0 else 1.0
+        self.kf.x = self.kf.x * r
+        self.kf.P = self.kf.P * np.outer(r, r)
+        self._slow_std = (sxy, sth)
+
+    def _beacon_errors(self, px, py, pth, H):
+        i = self.i_err
+        ex, ey, eth, off = self.kf.x[i : i + 4]
+        Hn = np.zeros((3, self.n_state))
+        Hn[:, :4] = H
+        Hn[0, i] = Hn[1, i + 1] = Hn[2, i + 2] = Hn[2, i + 3] = 1.0
+        return px + ex, py + ey, _wrap(pth + eth + off), Hn
+
+    def on_beacon(self, t_s: float, d: dict):
+        e = self.errors
+        if "var_x" in d:
+            vxy = 0.5 * (float(d["var_x"]) + float(d["var_y"]))
+            vth = float(d["var_theta"])
+        else:
+            sxy, sth = e.xy.std(*sensor_xy(self._x, self.beacon_mount))
+            vxy, vth = sxy * sxy, sth * sth
+        slow = 1.0 - e.white_frac
+        self._rescale(math.sqrt(slow * vxy), math.sqrt(slow * vth))
+        w = e.white_frac
+        return super().on_beacon(
+            t_s, {**d, "var_x": w * vxy, "var_y": w * vxy, "var_theta": w * vth}
+        )
+
+
+def sensor_xy(x, mount) -> tuple[float, float]:
+    """Room position of a sensor mounted at ``mount`` on a robot at state ``x``."""
+    c, s = math.cos(x[2]), math.sin(x[2])
+    return x[0] + c * mount[0] - s * mount[1], x[1] + s * mount[0] + c * mount[1]
 
 
 def calibrate_mount_yaw(log, max_range_m: float | None = None, params: EKFParams | None = None):

@@ -60,7 +60,8 @@ class PFParams:
     beacon: BeaconNoise = field(default_factory=BeaconNoise)
     flip_prob: float = 0.2
     """Weight of the reflected heading in the beacon's heading mixture (Sec. 4.7.2)."""
-    flip_axis_rad: float = math.pi / 2
+    flip_axis_rad: float = 0.0
+    """Reflection axis of a flipped heading: Northstar negates theta in its room frame."""
     outlier_prob: float = 0.05
     """Share of the uniform outlier density in every likelihood."""
     landmark_range_std_m: float = 0.05

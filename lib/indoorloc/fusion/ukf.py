@@ -151,8 +151,8 @@ class UKF(EKF):
         else:
             sxy, sth = p.beacon.std(px, py)
             R = np.diag([sxy * sxy, sxy * sxy, sth * sth])
-        zx, zy = float(d["x"]), float(d["y"])
-        r_th, ambiguous = self._heading_residual(float(d["theta"]), pth, R[2, 2])
+        zx, zy, dth = self._delayed_fix_shift(t_s, float(d["x"]), float(d["y"]), pth)
+        r_th, ambiguous = self._heading_residual(float(d["theta"]), pth - dth, R[2, 2])
         if ambiguous or not p.use_beacon_heading:
             ok = self._ukf_update(
                 t_s, "beacon", np.array([zx, zy]), R[:2, :2], lambda s: hx(s)[:2], ()
