@@ -314,7 +314,7 @@ def test_yaw_from_quaternion():
         assert abs(yaw_from_quaternion(0, 0, math.sin(yaw / 2), math.cos(yaw / 2)) - yaw) < 1e-12
 
 
-def _write_bag(path, ros: int, tilted_imu: bool = False):
+def _write_bag(path, ros: int, tilted_imu: bool = False, mcap: bool = False):
     from rosbags.typesys import Stores, get_typestore
 
     ts = get_typestore(Stores.ROS1_NOETIC if ros == 1 else Stores.ROS2_HUMBLE)
@@ -362,9 +362,10 @@ def _write_bag(path, ros: int, tilted_imu: bool = False):
 
         writer, ser = Writer(path), ts.serialize_ros1
     else:
-        from rosbags.rosbag2 import Writer
+        from rosbags.rosbag2 import StoragePlugin, Writer
 
-        writer, ser = Writer(path, version=9), ts.serialize_cdr
+        plugin = StoragePlugin.MCAP if mcap else StoragePlugin.SQLITE3
+        writer, ser = Writer(path, version=9, storage_plugin=plugin), ts.serialize_cdr
     with writer:
         conns = {
             topic: writer.add_connection(topic, type(m).__msgtype__, typestore=ts)
@@ -374,10 +375,13 @@ def _write_bag(path, ros: int, tilted_imu: bool = False):
             writer.write(conns[topic], (100 + k // 3) * 1_000_000_000, ser(m, type(m).__msgtype__))
 
 
-@pytest.mark.parametrize(("ros", "tilted_imu"), [(1, False), (2, False), (1, True)])
-def test_rosbag_round_trip(tmp_path, ros, tilted_imu):
+@pytest.mark.parametrize(
+    ("ros", "tilted_imu", "mcap"),
+    [(1, False, False), (2, False, False), (2, False, True), (1, True, False)],
+)
+def test_rosbag_round_trip(tmp_path, ros, tilted_imu, mcap):
     bag = tmp_path / ("b.bag" if ros == 1 else "b2")
-    _write_bag(bag, ros, tilted_imu)
+    _write_bag(bag, ros, tilted_imu, mcap)
     log = run_importer("rosbag", bag, topics={"beacon": "/fix"})
     t = [100.5, 101.5, 102.5]
     assert log.odometry.t.tolist() == t and log.gyro.t.tolist() == t
