@@ -450,3 +450,23 @@ def test_thesis_calibration_recovers_epsilon_of_the_simulated_robot():
         LAB_ROBOT_TRUE.wheelbase_m / log.robot.wheelbase_m, rel=0.01
     )
     assert abs(cal.gyro_bias_rad_s - math.radians(0.3)) < math.radians(0.2)
+
+
+@settings(max_examples=15, deadline=None)
+@given(
+    st.integers(0, 2**16),
+    st.sampled_from([1, 5, 50, 0]),  # 0: no beacon at all, a whole-run outage
+    st.floats(0.0, 0.3),
+)
+def test_method2_covariance_stays_symmetric_positive_definite(seed, every, noise_m):
+    run = SyntheticRun(
+        segments=LOOP, beacon_every=every, beacon_noise_m=noise_m, gyro_noise_rad_s=0.003
+    )
+    log = make_log(run, seed=seed)
+    est = make("method2", log)
+    est.start(0.0, np.zeros(3))
+    for msg in log.messages(("gyro", "wheels", "beacon")):
+        est.process(msg)
+        P = est.cov
+        assert np.array_equal(P, P.T)
+        assert np.linalg.eigvalsh(P).min() > 0
