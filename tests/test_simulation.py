@@ -89,16 +89,20 @@ def test_urdf_rejects_a_robot_lighter_than_its_wheels():
 # --------------------------------------------------------------------------- sampling
 
 
-@settings(max_examples=60, deadline=None)
+@settings(max_examples=80, deadline=None)
 @given(
-    rate_hz=st.floats(0.5, 240.0),
-    k_first=st.integers(1, 5000),
+    rate_hz=st.one_of(st.floats(0.5, 240.0), st.sampled_from([3.125, 10.0, 50.0, 100 / 3])),
+    k_first=st.integers(1, 10**7),
     n=st.integers(1, 3000),
 )
 def test_due_steps_one_sample_per_sensor_tick(rate_hz, k_first, n):
-    """Exactly one sample per tick of the sensor's clock, at the first step after it."""
+    """Exactly one sample per tick of the sensor's clock, at the first step after it;
+    the cached pattern gives what the formula gives, however far into a run."""
     k_last = k_first + n - 1
     due = due_steps(k_first, k_last, rate_hz, 240.0)
+    k = np.arange(k_first, k_last + 1)
+    r = rate_hz / 240.0
+    assert np.array_equal(due, k[np.floor(k * r + 1e-9) > np.floor((k - 1) * r + 1e-9)])
     ticks = np.floor(np.arange(k_first - 1, k_last + 1) * rate_hz / 240.0 + 1e-9)
     assert len(due) == int(ticks[-1] - ticks[0])
     if len(due):

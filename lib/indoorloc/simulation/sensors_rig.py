@@ -192,16 +192,25 @@ def due_steps(k_first: int, k_last: int, rate_hz: float, physics_rate_hz: float)
     """
     if k_first == 0:
         return np.concatenate([[0], due_steps(1, k_last, rate_hz, physics_rate_hz)])
+    n = k_last - k_first + 1
+    period = _pattern_period(rate_hz, physics_rate_hz)
+    if period is None:
+        return k_first + _due_offsets.__wrapped__(k_first, n, rate_hz, physics_rate_hz)
     # The pattern repeats every `period` steps: cache it per phase (one control period
     # asks the same question over and over).
-    period = _pattern_period(rate_hz, physics_rate_hz)
-    offsets = _due_offsets(k_first % period, k_last - k_first + 1, rate_hz, physics_rate_hz)
-    return k_first + offsets
+    return k_first + _due_offsets(k_first % period, n, rate_hz, physics_rate_hz)
 
 
 @lru_cache(maxsize=64)
-def _pattern_period(rate_hz: float, physics_rate_hz: float) -> int:
-    return Fraction(rate_hz / physics_rate_hz).limit_denominator(1_000_000).denominator
+def _pattern_period(rate_hz: float, physics_rate_hz: float) -> int | None:
+    """Steps after which the sampling pattern repeats: q of rate / physics = p / q.
+
+    None when the ratio is no fraction with a small denominator (then every query is
+    computed afresh).
+    """
+    ratio = rate_hz / physics_rate_hz
+    frac = Fraction(ratio).limit_denominator(100_000)
+    return frac.denominator if abs(float(frac) - ratio) < 1e-15 else None
 
 
 @lru_cache(maxsize=4096)
