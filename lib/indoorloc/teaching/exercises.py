@@ -73,3 +73,58 @@ def check_odometry_ticks(func, rng: np.random.Generator, result: CheckResult) ->
         result.problems.append(
             f"{name}: position off by {dpos:.3g} m, heading by {np.degrees(dth):.3g} deg{hint}"
         )
+
+
+@exercise(
+    "gyro-settle",
+    function="settle",
+    chapter="calibration",
+    label="ex-calibration-3",
+    summary="stop standing still once three Allan standard errors meet the bias accuracy",
+)
+def check_gyro_settle(func, rng: np.random.Generator, result: CheckResult) -> None:
+    import math
+
+    from ..calibration import AllanNoise, stand_still_time
+    from ..calibration.procedures import gyro_at_rest
+
+    white = AllanNoise(math.radians(0.05), 0.0, 0.0)
+    floored = AllanNoise(math.radians(0.05), math.radians(25.0 / 3600.0), 0.0)
+    cases = []
+    for _ in range(4):
+        acc = math.radians(float(rng.uniform(0.01, 0.05)))
+        cases.append((f"white noise, accuracy {math.degrees(acc):.3f} deg/s", white, acc))
+    cases.append(
+        ("25 deg/h bias-instability floor, accuracy 0.01 deg/s", floored, math.radians(0.01))
+    )
+    for name, noise, acc in cases:
+        t, w, _ = gyro_at_rest(300.0, seed=int(rng.integers(1 << 31)))
+        dt = t[1] - t[0]
+        # the library's answer: the shortest standing time, rounded up to whole samples
+        need = stand_still_time(acc / 3.0, noise)
+        want = None
+        if need <= t.size * dt:
+            k = max(0, math.ceil(need / dt - 1e-9) - 1)
+            want = (t[k], float(w[: k + 1].mean()))
+        got = call_student(func, t, w, acc, noise, case=name)
+        result.cases += 1
+        if want is None or got is None:
+            if (want is None) != (got is None):
+                result.problems.append(
+                    f"{name}: returned {got!r}, expected "
+                    + ("None (no standing time is long enough)" if want is None else repr(want))
+                )
+            continue
+        t_got, b_got = (float(v) for v in got)
+        if abs(t_got - want[0]) < 0.5 * dt and abs(b_got - want[1]) < 1e-12:
+            continue
+        one_sigma = stand_still_time(acc, noise)
+        hint = ""
+        if abs(t_got - t[0] - (one_sigma - dt)) < 1.5 * dt:
+            hint = ": it looks like one standard error is used, not three"
+        elif abs(t_got - want[0] - dt) < 0.5 * dt:
+            hint = ": it looks like T counts from 0 at the first sample (T = k dt)"
+        result.problems.append(
+            f"{name}: stopped at t = {t_got:.2f} s with bias {math.degrees(b_got):.5f} deg/s; "
+            f"expected t = {want[0]:.2f} s, {math.degrees(want[1]):.5f} deg/s{hint}"
+        )
