@@ -38,6 +38,7 @@ gyro sample updates the wheel speeds only.
 
 from __future__ import annotations
 
+from abc import abstractmethod
 from dataclasses import dataclass
 
 import numpy as np
@@ -229,8 +230,9 @@ class _GyroMethod(Estimator):
         """Move the pose by one cycle's travel and turn (a filter adds its covariance)."""
         self._pose = np.array(arc_step(*self._pose, d_travel_m, d_theta_rad))
 
-    def rates(self, t_s, dt, du_l, du_r, gyro_rate):  # pragma: no cover - abstract
-        raise NotImplementedError
+    @abstractmethod
+    def rates(self, t_s, dt, du_l, du_r, gyro_rate) -> tuple[float, float]:
+        """Travel (m) and turn (rad) of one cycle from wheel travel and the mean gyro rate."""
 
 
 @register_method("gyrodometry")
