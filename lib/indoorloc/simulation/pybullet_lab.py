@@ -35,7 +35,8 @@ from .world import Box, LabWorld
 __all__ = ["PyBulletLab", "quiet", "render_scene"]
 
 WHEEL_TORQUE_LIMIT_N_M = 6.0
-"""Motor torque at the wheel (a P3-DX climbs a 25 % grade: ~3 N m per wheel needed)."""
+"""Motor torque limit at each wheel. A 9 kg robot on a 25 % grade (the P3-DX's rated
+climb) needs ~1 N m per wheel; the margin lets it take the bumps at speed."""
 SETTLE_S = 0.25
 """Let the robot come to rest on its wheels before t = 0 (not logged)."""
 GRID_LINE_WIDTH_M = 0.012

@@ -18,7 +18,7 @@ here is a stated choice.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, replace
 
 __all__ = [
     "Box",
@@ -151,7 +151,6 @@ class LabWorld:
     bumps: tuple[Bump, ...] = ()
     patches: tuple[FloorPatch, ...] = ()
     obstacles: tuple[Box, ...] = ()
-    notes: dict = field(default_factory=dict, compare=False)
 
     @property
     def floor_max_m(self) -> tuple[float, float]:
