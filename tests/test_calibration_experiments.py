@@ -73,3 +73,10 @@ def test_real_gyro_biases():
     white_1s = ucsd["noise_deg_s"] / np.sqrt(ucsd["rate_hz"])
     assert np.all(ucsd["adev_1s_deg_s"] > 1.5 * white_1s)
     assert table.loc[table["log"] == "rl-test2", "duration_s"].tolist() == [0.0]
+
+
+def test_real_data_experiment_says_when_the_data_is_missing(monkeypatch, tmp_path, capsys):
+    monkeypatch.setenv("INDOORLOC_DATA_DIR", str(tmp_path / "absent"))
+    assert data_dir() is None
+    assert main(["run", "gyro-bias-real", "--json"]) == 2
+    assert "set INDOORLOC_DATA_DIR" in capsys.readouterr().err
