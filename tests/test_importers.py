@@ -495,3 +495,26 @@ def test_real_logs_summary_dead_reckoning_on_mrclam(tmp_path, monkeypatch):
     assert 4.5 < dr["ate_rmse_m"] < 5.0
     assert abs(dr["distance_m"] - 79.7) < 0.1
     assert dr["nees_mean"] is None  # plain odometry keeps no covariance
+
+
+def test_gyro_vs_wheels_recovers_a_skid_steer_scale_and_bias():
+    """Gyro = 0.5 x the wheels' yaw rate + 0.01 rad/s: scale 0.5, track twice the nominal."""
+    from indoorloc.experiments.real_logs import gyro_vs_wheels
+    from indoorloc.logs import Log
+
+    rng = np.random.default_rng(4)
+    n = 400
+    t = np.arange(n) * 0.025
+    d_right = np.where(np.arange(n) < 100, 0, rng.integers(-20, 21, n))  # first 2.5 s still
+    d_left = np.where(np.arange(n) < 100, 0, rng.integers(-20, 21, n))
+    robot = {"wheel_diameter_m": 0.254, "wheelbase_m": 0.4, "encoder_ticks_per_rev": 720}
+    log = Log({"robot": robot}, {"wheels": pd.DataFrame(
+        {"t": t, "ticks_left": np.cumsum(d_left), "ticks_right": np.cumsum(d_right)}
+    )})  # fmt: skip
+    m = log.robot.metres_per_tick
+    rate = (np.diff(d_right.cumsum()) - np.diff(d_left.cumsum())) * m / 0.4 / 0.025
+    tg = t[1:] - 0.0125  # gyro sampled at the middle of each wheel interval
+    log.streams["gyro"] = pd.DataFrame({"t": tg, "omega_z": 0.5 * rate + 0.01})
+    out = gyro_vs_wheels(log)
+    assert abs(out["scale"] - 0.5) < 1e-9 and abs(out["effective_wheelbase_m"] - 0.8) < 1e-8
+    assert abs(out["gyro_bias_rad_s"] - 0.01) < 1e-12 and out["stationary_rows"] == 99
