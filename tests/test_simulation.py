@@ -249,6 +249,30 @@ def test_log_is_valid_and_carries_truth_nominal_and_mounts(tmp_path):
     assert np.median(err) < 0.10  # thesis: ~5 cm within 2 m of the origin
 
 
+def test_a_second_projector_reports_in_its_own_room_frame():
+    """Fixes tagged room 1 are the detector's pose seen from that projector's frame."""
+    from dataclasses import replace
+
+    from indoorloc.geometry import relative
+    from indoorloc.simulation.world import ProjectorSpec
+
+    second = ProjectorSpec(x_m=2.5, y_m=2.5, yaw_rad=0.5, room=1)
+    world = replace(thesis_lab(), projectors=(ProjectorSpec(), second))
+    sim = make_simulator("kinematic", world=world, seed=1, start_pose=(0.2, 0.2, math.pi / 4))
+    sim.step(0.25, 0.25, 140)  # along the diagonal, from under one projector to the other
+    log = sim.to_log()
+    bc, gt = log.beacon, log.ground_truth
+    assert set(bc.room) == {0, 1}
+    lag = log.meta["sensors"]["beacon"]["params"]["latency_s"]
+    pose = np.column_stack([np.interp(bc.t - lag, gt.t, gt[c]) for c in ("x", "y", "theta")])
+    detector = compose(pose, log.mount("beacon").as_array())
+    seen = relative(np.array([second.x_m, second.y_m, second.yaw_rad]), detector)
+    near = (bc.room == 1).to_numpy() & (np.hypot(seen[:, 0], seen[:, 1]) < 1.0)
+    assert near.sum() > 10
+    err = np.hypot(bc.x.to_numpy()[near] - seen[near, 0], bc.y.to_numpy()[near] - seen[near, 1])
+    assert np.median(err) < 0.10  # thesis: ~5 cm within 2 m of a projector
+
+
 def test_same_seed_same_files_other_seed_other_files(tmp_path):
     files = {}
     for tag, seed in (("a", 5), ("b", 5), ("c", 6)):
