@@ -470,3 +470,26 @@ def test_method2_covariance_stays_symmetric_positive_definite(seed, every, noise
         P = est.cov
         assert np.array_equal(P, P.T)
         assert np.linalg.eigvalsh(P).min() > 0
+
+
+def test_method2_places_the_detector_through_its_lever_arm():
+    # a detector 10 cm behind the axle reports its own position: with the mount in
+    # meta.toml method two does as well as with a detector on the axle; without it,
+    # it is pulled towards the detector
+    run = SyntheticRun(segments=LOOP)
+    log = make_log(run)
+    on_axle = errors(log, localize(log, "method2"))[:, 0].mean()
+    mount = (-0.10, 0.03)
+    b = log.beacon
+    c, s = np.cos(b.theta), np.sin(b.theta)
+    log.streams["beacon"] = b.assign(
+        x=b.x + c * mount[0] - s * mount[1], y=b.y + s * mount[0] + c * mount[1]
+    )
+    ignored = errors(log, localize(log, "method2"))[:, 0].mean()
+    log.meta["sensors"]["beacon"] = {"mount": {"x_m": mount[0], "y_m": mount[1], "theta_rad": 0}}
+    est = make("method2", log)
+    modelled = errors(log, localize(log, est))[:, 0].mean()
+    assert est.fixes_used == len(b)  # the loop stays within 2 m of home
+    assert on_axle < 0.005
+    assert modelled < 1.2 * on_axle
+    assert ignored > 0.05
