@@ -284,16 +284,25 @@ def fetch_file(dataset: str, name: str) -> Path:
     if target.exists() and not spec.parts:
         return _verified(target, spec.sha256)
     if spec.url is not None:
-        return Path(
-            pooch.retrieve(spec.url, known_hash=f"sha256:{spec.sha256}", path=cache, fname=name)
-        )
+        return _retrieve(spec.url, spec.sha256, cache, name)
     if not target.exists():
-        pieces = [
-            (Path(pooch.retrieve(url, known_hash=f"sha256:{h}", path=cache / "parts")), skip)
-            for url, h, skip in spec.parts
-        ]
-        join_parts(pieces, target)
+        pieces = [(_retrieve(url, h, cache / "parts", None), skip) for url, h, skip in spec.parts]
+        partial = target.with_name(target.name + ".partial")
+        join_parts(pieces, partial)
+        partial.replace(target)  # never leave a half-joined file under the final name
     return _verified(target, spec.sha256)
+
+
+def _retrieve(url: str, sha256_hex: str, path: Path, fname: str | None) -> Path:
+    """pooch download, checked by sha256, with pooch's progress log kept off stderr
+    (the book treats any stderr output as a failure)."""
+    logger = pooch.get_logger()
+    level = logger.level
+    logger.setLevel("WARNING")
+    try:
+        return Path(pooch.retrieve(url, known_hash=f"sha256:{sha256_hex}", path=path, fname=fname))
+    finally:
+        logger.setLevel(level)
 
 
 def fetch(dataset: str, files: tuple[str, ...] | None = None) -> Path:
