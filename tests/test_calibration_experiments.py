@@ -7,7 +7,13 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from indoorloc.calibration.realdata import data_dir, real_gyro_bias, still_stretches
+from indoorloc.calibration.realdata import (
+    data_dir,
+    load_real_log,
+    real_gyro_bias,
+    still_allan_deviation,
+    still_stretches,
+)
 from indoorloc.cli.main import main
 from indoorloc.logs import Log
 
@@ -73,6 +79,13 @@ def test_real_gyro_biases():
     white_1s = ucsd["noise_deg_s"] / np.sqrt(ucsd["rate_hz"])
     assert np.all(ucsd["adev_1s_deg_s"] > 1.5 * white_1s)
     assert table.loc[table["log"] == "rl-test2", "duration_s"].tolist() == [0.0]
+    assert still_allan_deviation(load_real_log("rl-test2")) is None
+    # the UCSD IMU's noise is correlated: over 0.1-1 s its Allan deviation stays at
+    # about twice that of uncorrelated samples (it rises before it falls)
+    tau, adev, white = still_allan_deviation(load_real_log("ucsd-21"))
+    band = (tau > 0.1) & (tau < 1.0)
+    assert np.all(adev[band] > 1.8 * white[band])
+    assert adev[0] < white[0]  # at one sample: smoothed, below white
 
 
 def test_real_data_experiment_says_when_the_data_is_missing(monkeypatch, tmp_path, capsys):

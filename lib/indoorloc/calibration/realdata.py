@@ -27,7 +27,14 @@ import pandas as pd
 from ..logs import Log
 from .gyro import allan_deviation, bias_from_stationary, stationary_mask
 
-__all__ = ["REAL_LOGS", "data_dir", "load_real_log", "real_gyro_bias", "still_stretches"]
+__all__ = [
+    "REAL_LOGS",
+    "data_dir",
+    "load_real_log",
+    "real_gyro_bias",
+    "still_allan_deviation",
+    "still_stretches",
+]
 
 MARGIN_S = 0.5
 """Time kept clear of any motion on both sides of a still stretch (ramps, time offsets)."""
@@ -135,3 +142,23 @@ def real_gyro_bias(root: Path | None = None) -> pd.DataFrame:
                 }
             )
     return pd.DataFrame(rows)
+
+
+def still_allan_deviation(log: Log, per_decade: int = 8):
+    """Allan deviation of the longest still stretch of ``log``, beside white noise's.
+
+    Returns ``(tau_s, adev_rad_s, white_rad_s)`` up to a quarter of the stretch, where
+    ``white_rad_s = sigma sqrt(dt / tau)`` is what uncorrelated samples of the same
+    scatter ``sigma`` would give; None when the log has no still stretch.
+    """
+    stretches = still_stretches(log)
+    if not stretches:
+        return None
+    a, b = max(stretches, key=lambda ab: ab[1] - ab[0])
+    t = log.gyro["t"].to_numpy(dtype=float)[a:b]
+    w = log.gyro["omega_z"].to_numpy(dtype=float)[a:b]
+    dt = float(np.median(np.diff(t)))
+    top = math.log10(max(2, w.size // 4))
+    m = np.unique(np.round(np.logspace(0, top, max(2, round(top * per_decade)))).astype(int))
+    tau, adev = allan_deviation(w, dt, m=m)
+    return tau, adev, w.std(ddof=1) * np.sqrt(dt / tau)
