@@ -295,6 +295,11 @@ def test_ucsd_sides_are_the_mean_of_front_and_rear(tmp_path):
     assert log.gyro.omega_z.tolist() == [0.1, 0.2, 0.3, 0.4]
     with pytest.raises(FileNotFoundError, match=r"Encoders8\.npz"):
         run_importer("ucsd", tmp_path, run=8)
+    whole = (tmp_path / "Imu7.npz").read_bytes()
+    for junk in (whole[: len(whole) // 2], b"not numpy", b""):
+        (tmp_path / "Imu7.npz").write_bytes(junk)
+        with pytest.raises(ValueError, match=r"Imu7\.npz: not a readable \.npz archive"):
+            run_importer("ucsd", tmp_path, run=7)
 
 
 @needs("ucsd-23")
@@ -395,6 +400,11 @@ def test_rosbag_round_trip(tmp_path, ros, tilted_imu, mcap):
         run_importer("rosbag", bag, topics={"beacon": "/imu"})
     with pytest.raises(ValueError, match="no topic '/nope'; the bag has /fix"):
         run_importer("rosbag", bag, topics={"gyro": "/nope"})
+    if ros == 1:
+        cut = tmp_path / "cut.bag"
+        cut.write_bytes(bag.read_bytes()[:3000])
+        with pytest.raises(ValueError, match=r"cut\.bag: not a readable ROS bag"):
+            run_importer("rosbag", cut)
 
 
 @needs("rl-test1")

@@ -34,6 +34,8 @@ from pathlib import Path
 
 import numpy as np
 import pandas as pd
+from rosbags.highlevel import AnyReader, AnyReaderError
+from rosbags.typesys import Stores, get_typestore
 
 from ..io import Log
 from . import source_meta
@@ -124,27 +126,33 @@ def _choose(connections, topics: dict[str, str], path: Path) -> dict[str, tuple[
     return chosen
 
 
-def import_rosbag(src: Path, bag: str | None = None, topics: dict[str, str] | None = None) -> Log:
-    """Import a ROS 1 ``.bag`` file or a ROS 2 bag directory.
-
-    ``src`` is the bag, or a directory holding it when ``bag`` names the file.
-    """
-    from rosbags.highlevel import AnyReader
-    from rosbags.typesys import Stores, get_typestore
-
-    path = src / bag if bag else src
-    if not path.exists():
-        raise FileNotFoundError(f"{path}: not found")
+def _read(path: Path, topics: dict[str, str]):
+    """Rows per chosen stream, and the choice (stream -> (topic, msgtype))."""
     # ROS 2 bags may carry no message definitions; Humble's standard types fill in.
     with AnyReader([path], default_typestore=get_typestore(Stores.ROS2_HUMBLE)) as reader:
-        chosen = _choose(reader.connections, dict(topics or {}), path)
+        chosen = _choose(reader.connections, dict(topics), path)
         rows: dict[str, list[dict]] = {s: [] for s in chosen}
         for stream, (topic, msgtype) in chosen.items():
             conns = [c for c in reader.connections if c.topic == topic]
             for conn, bag_ns, raw in reader.messages(connections=conns):
                 msg = reader.deserialize(raw, conn.msgtype)
                 rows[stream].append({"t": _stamp(msg, bag_ns), **_row(stream, msgtype, msg)})
-        is_ros1 = path.is_file()
+    return rows, chosen
+
+
+def import_rosbag(src: Path, bag: str | None = None, topics: dict[str, str] | None = None) -> Log:
+    """Import a ROS 1 ``.bag`` file or a ROS 2 bag directory.
+
+    ``src`` is the bag, or a directory holding it when ``bag`` names the file.
+    """
+    path = src / bag if bag else src
+    if not path.exists():
+        raise FileNotFoundError(f"{path}: not found")
+    try:
+        rows, chosen = _read(path, topics or {})
+    except AnyReaderError as exc:
+        raise ValueError(f"{path}: not a readable ROS bag ({exc})") from None
+    is_ros1 = path.is_file()
     streams, notes = {}, []
     counts = {}
     for stream, records in rows.items():

@@ -13,6 +13,7 @@ geometric one: :data:`WHEELBASE_M` is a starting point for calibration, not a me
 
 from __future__ import annotations
 
+import zipfile
 from pathlib import Path
 
 import numpy as np
@@ -34,11 +35,21 @@ FR, FL, RR, RL = range(4)  # row order of ``counts`` (RobotConfiguration.pdf)
 
 
 def _load(path: Path, keys: tuple[str, ...]) -> dict[str, np.ndarray]:
-    with np.load(need(path)) as z:
-        missing = [k for k in keys if k not in z.files]
-        if missing:
-            raise ValueError(f"{path}: missing array(s) {', '.join(missing)}; has {z.files}")
-        return {k: np.asarray(z[k]) for k in keys}
+    need(path)
+    # Our own file handle: np.load leaves its own open when a foreign file fails to load.
+    try:
+        with path.open("rb") as f:
+            z = np.load(f)
+            if not hasattr(z, "files"):
+                raise ValueError("a single array, not an archive")
+            arrays = {k: np.asarray(z[k]) for k in z.files}
+    except (OSError, EOFError, ValueError, zipfile.BadZipFile) as exc:
+        # a truncated or foreign file: numpy and zipfile raise all of these
+        raise ValueError(f"{path}: not a readable .npz archive ({exc})") from None
+    missing = [k for k in keys if k not in arrays]
+    if missing:
+        raise ValueError(f"{path}: missing array(s) {', '.join(missing)}; has {list(arrays)}")
+    return {k: arrays[k] for k in keys}
 
 
 def import_ucsd(src: Path, run: int = 20) -> Log:
