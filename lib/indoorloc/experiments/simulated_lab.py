@@ -155,8 +155,8 @@ def plot_lab(
                 label=p.name,
             )
         )
-    for b in w.bumps:
-        ax.plot([b.x0_m, b.x1_m], [b.y0_m, b.y1_m], lw=3, color="0.3", label=b.name)
+    for b, style in zip(w.bumps, ("-", "--", ":", "-."), strict=False):
+        ax.plot([b.x0_m, b.x1_m], [b.y0_m, b.y1_m], style, lw=3, color="0.3", label=b.name)
     for box in (*w.wall_boxes(), *w.obstacles):
         ax.add_patch(Polygon(box.corners_xy(), color="0.55"))
     for proj in w.projectors:
