@@ -72,8 +72,11 @@ class RigConfig:
     ground_truth_rate_hz: float = 50.0
     """Truth rate in the log: fine enough to interpolate at any sensor's time stamp."""
     gyro: bool = True
+    """Fit the yaw-rate gyro (thesis Sec. 4.3)."""
     northstar: bool = True
+    """Fit the Northstar detector (thesis Sec. 2.1.2.2); its projectors are the world's."""
     sonar: bool = True
+    """Fit the front sonar ring (safe mode, thesis Sec. 3.3); online only, not logged."""
     gyro_mount: Mount = Mount()
     """The gyro sits on the base plate; a yaw rate does not depend on where."""
     northstar_mount: Mount = Mount(-0.10, 0.0, 0.0)
@@ -83,8 +86,11 @@ class RigConfig:
     encoder_params: object = None
     """``EncoderParams`` (None: the model's defaults)."""
     gyro_params: object = None
+    """``GyroParams`` (None: the model's defaults, fitted to the thesis's gyro)."""
     northstar_params: object = None
+    """``NorthstarParams`` (None: the model's fitted defaults, the world's ceiling)."""
     sonar_params: object = None
+    """``SonarParams`` (None: the P3-DX front ring)."""
 
 
 @dataclass
@@ -95,14 +101,19 @@ class SensorModels:
     """
 
     encoder_left: object = None
+    """``measure(wheel_angle_rad, t_s=None) -> cumulative ticks``; required."""
     encoder_right: object = None
     gyro: object = None
-    gyro_rate_hz: float = 100.0
+    """``measure(t_s, yaw_rate_rad_s) -> omega_z``."""
+    gyro_rate_hz: float = 10.0
     northstar: object = None
+    """``measure(t_s, detector_pose_xyt) -> DataFrame`` of fixes."""
     northstar_rate_hz: float = 10.0
     sonar: object = None
+    """``measure(pose_xyt, ray_cast) -> ranges``."""
     sonar_rate_hz: float = 25.0 / 8.0
     notes: dict = field(default_factory=dict)
+    """Each model's parameters, copied into ``meta.toml``."""
 
 
 def build_sensor_models(
