@@ -9,6 +9,7 @@ parts:
       - file: notebooks/calibration
       - file: notebooks/gyrodometry
       - file: notebooks/northstar_fusion
+      - file: notebooks/navigation
   - caption: Appendices
     chapters:
       - file: book/log_format

@@ -94,7 +94,7 @@ def lyapunov_traces(start=(0.0, 0.0, 0.0), saturated: bool = False, n_goals: int
     return [simulate_continuous(start, g, saturated=saturated, t_max_s=400.0) for g in goals]
 
 
-def planned_route(start_xy=(-1.5, -1.5), goal_xy=(1.4, 1.4), params: PlannerParams | None = None):
+def planned_route(start_xy=(-1.5, -1.5), goal_xy=(1.5, 1.2), params: PlannerParams | None = None):
     """A* + shortcut through :data:`FURNISHED_LAB`, then driven as 25 cm legs."""
     params = params or PlannerParams()
     path = plan_path(FURNISHED_LAB, start_xy, goal_xy, params)
