@@ -14,6 +14,8 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from indoorloc import datasets
 from indoorloc.cli.main import main
@@ -528,3 +530,42 @@ def test_gyro_vs_wheels_recovers_a_skid_steer_scale_and_bias():
     out = gyro_vs_wheels(log)
     assert abs(out["scale"] - 0.5) < 1e-9 and abs(out["effective_wheelbase_m"] - 0.8) < 1e-8
     assert abs(out["gyro_bias_rad_s"] - 0.01) < 1e-12 and out["stationary_rows"] == 99
+
+
+@settings(max_examples=int(os.environ.get("FUZZ_N", 50)), deadline=None)
+@given(
+    junk=st.one_of(
+        st.binary(max_size=300),
+        st.lists(st.text(alphabet='0123456789.,-"ab\n ', max_size=40), max_size=6).map("\n".join),
+    ),
+    fmt=st.sampled_from(["csv", "enmt482", "mrclam", "ucsd"]),
+)
+def test_importers_fail_cleanly_on_junk(junk, fmt):
+    """Whatever the source holds, an importer returns a log or raises ValueError (which the
+    CLI prints as one line), never anything else."""
+    import tempfile
+
+    with tempfile.TemporaryDirectory() as tmp:
+        d = Path(tmp)
+        data = junk if isinstance(junk, bytes) else junk.encode()
+        target = {"csv": "x.csv", "enmt482": "data.csv", "mrclam": "Barcodes.dat",
+                  "ucsd": "Encoders1.npz"}[fmt]  # fmt: skip
+        (d / target).write_bytes(data)
+        if fmt == "enmt482":
+            (d / "beacon_map.csv").write_text("id,x,y,theta,c00,c01,c02,c10,c11,c12,c20,c21,c22\n")
+        if fmt == "mrclam":
+            for f in ("Robot1_Odometry", "Robot1_Measurement", "Robot1_Groundtruth"):
+                (d / f"{f}.dat").write_text("# h\n0 0 0 0\n")
+            (d / "Landmark_Groundtruth.dat").write_text("6 1 2 0 0\n")
+        if fmt == "ucsd":
+            np.savez(d / "Imu1.npz", angular_velocity=np.zeros((3, 2)), time_stamps=[0.0, 1.0])
+        options = {
+            "csv": {"stream": "gyro", "columns": {"t": "a", "omega_z": "b"}},
+            "mrclam": {"robot": 1},
+            "ucsd": {"run": 1},
+        }.get(fmt, {})
+        src = d / "x.csv" if fmt == "csv" else d
+        try:
+            run_importer(fmt, src, **options)
+        except ValueError as exc:
+            assert str(exc) and "\n" not in str(exc).strip()

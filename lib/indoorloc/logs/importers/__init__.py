@@ -12,9 +12,11 @@ import hashlib
 import importlib
 from pathlib import Path
 
+import pandas as pd
+
 from ..io import Log
 
-__all__ = ["FORMATS", "file_sha256", "run_importer", "source_meta"]
+__all__ = ["FORMATS", "file_sha256", "need", "read_table", "run_importer", "source_meta"]
 
 FORMATS = {
     "mrclam": ("mrclam", "import_mrclam"),
@@ -60,3 +62,12 @@ def need(path: Path) -> Path:
     if not path.exists():
         raise FileNotFoundError(f"{path}: not found")
     return path
+
+
+def read_table(path: Path, **options) -> pd.DataFrame:
+    """``pandas.read_csv`` whose errors (bad quoting, encoding, no columns) name the file."""
+    need(path)
+    try:
+        return pd.read_csv(path, **options)
+    except (ValueError, pd.errors.ParserError) as exc:
+        raise ValueError(f"{path}: {exc}") from None

@@ -20,7 +20,7 @@ import pandas as pd
 
 from ..io import Log
 from ..schema import STREAMS
-from . import need, source_meta
+from . import read_table, source_meta
 
 __all__ = ["UNITS", "import_csv"]
 
@@ -72,12 +72,12 @@ def import_csv(
     for col in units:
         if col not in columns:
             raise ValueError(f"unit given for {col!r}, which is not mapped to a source column")
-    frame = pd.read_csv(need(src), sep=delimiter, skipinitialspace=True)
+    frame = read_table(src, sep=delimiter, skipinitialspace=True)
     frame.columns = [str(c).strip() for c in frame.columns]
     missing = [f"{dst}={s}" for dst, s in columns.items() if s not in frame.columns]
     if missing:
         raise ValueError(
-            f"{src}:1: no source column for {', '.join(missing)}; header: {','.join(frame.columns)}"
+            f"{src}:1: no source column for {', '.join(missing)}; header: {list(frame.columns)!r}"
         )
     out, notes = {}, []
     for col, source in columns.items():

@@ -41,7 +41,7 @@ import pandas as pd
 
 from ...geometry import compose, inverse, relative, wrap_angle
 from ..io import Log
-from . import need, source_meta
+from . import read_table, source_meta
 
 __all__ = ["JUMP_M", "JUMP_RAD", "import_enmt482"]
 
@@ -59,7 +59,7 @@ MAP_COLUMNS = ("id", "x", "y", "theta", "c00", "c11", "c22", "c01", "c02", "c12"
 
 
 def _read(path: Path, columns) -> pd.DataFrame:
-    frame = pd.read_csv(need(path))
+    frame = read_table(path)
     missing = [c for c in columns if c not in frame.columns]
     if missing:
         raise ValueError(f"{path}:1: missing column(s) {', '.join(missing)}")
