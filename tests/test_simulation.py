@@ -6,16 +6,17 @@ import math
 import xml.etree.ElementTree as ET
 
 import numpy as np
+import pandas as pd
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from indoorloc.estimators.odometry import odometry_from_ticks
-from indoorloc.geometry import angle_diff, compose, standard_to_thesis
+from indoorloc.geometry import Pose, angle_diff, compose, standard_to_thesis
 from indoorloc.logs import read_log, write_log
 from indoorloc.logs.io import check_log
 from indoorloc.robot import PIONEER_3DX
-from indoorloc.simulation import KinematicLab, RigConfig, SensorModels, make_simulator
+from indoorloc.simulation import KinematicLab, Mount, RigConfig, SensorModels, make_simulator
 from indoorloc.simulation.scenarios import (
     LAB_ROBOT_TRUE,
     SCENARIOS,
@@ -238,15 +239,31 @@ def test_log_is_valid_and_carries_truth_nominal_and_mounts(tmp_path):
     assert truth["wheelbase_m"] == LAB_ROBOT_TRUE.wheelbase_m
     assert back.mount("beacon").x_m == -0.10
     assert set(back.streams) == {"wheels", "odometry", "gyro", "beacon", "ground_truth"}
-    # the beacon fix is the detector's pose: near the truth composed with the mount
-    gt, bc = back.ground_truth, back.beacon
-    near = bc[np.hypot(bc.x, bc.y) < 1.0]
-    lag = back.meta["sensors"]["beacon"]["params"]["latency_s"]
-    t_pose = near.t.to_numpy() - lag
-    truth_xy = np.column_stack([np.interp(t_pose, gt.t, gt[c]) for c in ("x", "y", "theta")])
-    detector = compose(truth_xy, back.mount("beacon").as_array())
-    err = np.hypot(near.x - detector[:, 0], near.y - detector[:, 1])
-    assert np.median(err) < 0.10  # thesis: ~5 cm within 2 m of the origin
+
+
+class EchoNorthstar:
+    """Stand-in detector: reports exactly the pose it is given, 0.1 s late."""
+
+    def measure(self, t_s, detector_pose_xyt):
+        p = np.asarray(detector_pose_xyt)
+        cols = {"t": np.asarray(t_s) + 0.1, "x": p[:, 0], "y": p[:, 1], "theta": p[:, 2]}
+        return pd.DataFrame({**cols, "room": np.zeros(len(p), dtype=int)})
+
+
+def test_the_detector_sees_the_truth_through_its_mount_at_its_own_rate():
+    models = ideal_models()
+    models.northstar, models.northstar_rate_hz = EchoNorthstar(), 5.0
+    mount = Mount(-0.10, 0.03, 0.2)
+    sim = KinematicLab(robot_true=LAB_ROBOT_TRUE, sensors=models, start_pose=(0.3, 0.2, 1.0),
+                       rig=RigConfig(gyro=False, sonar=False, northstar_mount=mount))  # fmt: skip
+    sim.step(0.2, 0.3, 40)
+    log = sim.to_log()
+    bc, gt = log.beacon, log.ground_truth
+    assert np.diff(bc.t) == pytest.approx(np.full(len(bc) - 1, 0.2))  # 5 Hz
+    assert log.mount("beacon") == Pose(-0.10, 0.03, 0.2)
+    at = gt.set_index(np.round(gt.t, 9)).loc[np.round(bc.t - 0.1, 9)]
+    want = compose(at[["x", "y", "theta"]].to_numpy(), mount.as_array())
+    assert bc[["x", "y", "theta"]].to_numpy() == pytest.approx(want, abs=1e-12)
 
 
 def test_a_second_projector_reports_in_its_own_room_frame():
@@ -270,7 +287,9 @@ def test_a_second_projector_reports_in_its_own_room_frame():
     near = (bc.room == 1).to_numpy() & (np.hypot(seen[:, 0], seen[:, 1]) < 1.0)
     assert near.sum() > 10
     err = np.hypot(bc.x.to_numpy()[near] - seen[near, 0], bc.y.to_numpy()[near] - seen[near, 1])
-    assert np.median(err) < 0.10  # thesis: ~5 cm within 2 m of a projector
+    # A frame mix-up would be metres off (the projectors stand 3.5 m apart); the bound
+    # leaves the detector model's own error (its chapter's business) room.
+    assert np.median(err) < 0.5
 
 
 def test_same_seed_same_files_other_seed_other_files(tmp_path):
