@@ -69,6 +69,17 @@ def test_local_copy_with_a_wrong_sha256_is_refused(tmp_path, monkeypatch):
     assert not datasets.available("mrclam-ds4-robot3")
 
 
+def test_offline_download_is_a_clean_error(tmp_path, monkeypatch):
+    def offline(url, **_):
+        raise ConnectionError("Name or service not known")
+
+    monkeypatch.setattr(datasets.pooch, "retrieve", offline)
+    monkeypatch.delenv(datasets.DATA_DIR_ENV, raising=False)
+    monkeypatch.setenv(datasets.CACHE_DIR_ENV, str(tmp_path))
+    with pytest.raises(FileNotFoundError, match=r"Barcodes\.dat: download failed .* INDOORLOC"):
+        datasets.fetch_file("mrclam_dataset4_robot3", "Barcodes.dat")
+
+
 @needs("mrclam-ds4-robot3")
 def test_download_path_joins_the_vicon_halves_to_the_pinned_file(tmp_path, monkeypatch):
     """Without a local copy the files come through pooch; the two Vicon halves, joined as

@@ -301,6 +301,10 @@ def _retrieve(url: str, sha256_hex: str, path: Path, fname: str | None) -> Path:
     logger.setLevel("WARNING")
     try:
         return Path(pooch.retrieve(url, known_hash=f"sha256:{sha256_hex}", path=path, fname=fname))
+    except OSError as exc:  # requests' errors are OSErrors too: offline, 404, timeout
+        raise FileNotFoundError(
+            f"{url}: download failed ({exc}); set {DATA_DIR_ENV} to a local copy"
+        ) from None
     finally:
         logger.setLevel(level)
 
