@@ -109,7 +109,7 @@ def test_planned_path_clears_the_obstacles_and_is_shorter_than_the_grid_path():
     path = plan_path(LAB, start, goal, params)
     assert np.array_equal(path[0], start) and np.array_equal(path[-1], goal)
     worst = min(LAB.segment_clearance(a, b, 0.002) for a, b in itertools.pairwise(path))
-    assert worst >= params.clearance_m - 1e-3
+    assert worst >= params.clearance_m - 0.001  # this sampled bound is low by <= 1 mm
     grid = build_grid(LAB, params)
     grid_len = cells_length(astar(grid, grid.cell(start), grid.cell(goal))) * params.resolution_m
     assert path_length(path) <= grid_len
@@ -126,3 +126,51 @@ def test_walled_off_goal_is_reported():
     wall = ObstacleMap(boxes=(Box(0.0, -2.0, 0.1, 2.0),))
     with pytest.raises(ValueError, match="no path"):
         plan_path(wall, (-1.0, 0.0), (1.0, 0.0))
+
+
+def segment_box_distance(a, b, box: Box) -> float:
+    """Exact distance between segment a-b and an axis-aligned box (0 if they meet)."""
+    lo = np.array([box.x_min_m, box.y_min_m])
+    hi = np.array([box.x_max_m, box.y_max_m])
+    d = b - a
+    t0, t1 = 0.0, 1.0  # Liang-Barsky: the part of the segment inside the box's slabs
+    for k in range(2):
+        if abs(d[k]) < 1e-15:
+            if not lo[k] <= a[k] <= hi[k]:
+                t0, t1 = 1.0, 0.0
+        else:
+            u0, u1 = sorted(((lo[k] - a[k]) / d[k], (hi[k] - a[k]) / d[k]))
+            t0, t1 = max(t0, u0), min(t1, u1)
+    if t0 <= t1:
+        return 0.0
+    corners = np.array([[lo[0], lo[1]], [lo[0], hi[1]], [hi[0], lo[1]], [hi[0], hi[1]]])
+    t = np.clip((corners - a) @ d / (d @ d), 0.0, 1.0)
+    to_corners = np.linalg.norm(corners - (a + t[:, None] * d), axis=1).min()
+    return float(min(to_corners, box.distance(np.vstack([a, b])).min()))
+
+
+@settings(max_examples=25, deadline=None)
+@given(st.integers(0, 2**32 - 1))
+def test_random_rooms_every_planned_segment_keeps_the_clearance_exactly(seed):
+    """Checked with an exact segment-to-box distance, not the planner's own sampling."""
+    rng = np.random.default_rng(seed)
+    boxes = []
+    for _ in range(rng.integers(1, 5)):
+        c, half = rng.uniform(-1.4, 1.4, 2), rng.uniform(0.05, 0.4, 2)
+        boxes.append(Box(*(c - half), *(c + half)))
+    room = ObstacleMap(boxes=tuple(boxes))
+    params = PlannerParams(resolution_m=0.1)
+    candidates = rng.uniform(-1.6, 1.6, (200, 2))
+    candidates = candidates[room.clearance(candidates) >= params.clearance_m]
+    if len(candidates) < 2:
+        return
+    start, goal = candidates[0], candidates[-1]
+    try:
+        path = plan_path(room, start, goal, params)
+    except ValueError as err:  # walled off
+        assert "no path" in str(err)
+        return
+    for a, b in itertools.pairwise(path):
+        walls = room.clearance(np.vstack([a, b])).min()  # the room is convex
+        boxes_d = min(segment_box_distance(a, b, bx) for bx in room.boxes)
+        assert min(walls, boxes_d) >= params.clearance_m - 1e-12

@@ -158,8 +158,10 @@ def shortcut(points_xy, obstacles: ObstacleMap, clearance_m: float, step_m: floa
     """Greedy shortcutting: from each kept vertex jump to the farthest one in sight.
 
     "In sight" means the certified clearance of the straight segment
-    (:meth:`ObstacleMap.segment_clearance`) is at least ``clearance_m``. The result
-    never is longer than the input (triangle inequality) and keeps its end points.
+    (:meth:`ObstacleMap.segment_clearance`) is at least ``clearance_m``. The next vertex
+    is always in sight (the input's own segments are taken as certified, which
+    :func:`plan_path` ensures). The result is never longer than the input (triangle
+    inequality) and keeps its end points.
     """
     p = np.asarray(points_xy, dtype=float)
     keep = [0]
@@ -177,8 +179,10 @@ def plan_path(obstacles: ObstacleMap, start_xy, goal_xy, params: PlannerParams |
     """A* on the inflated grid, then shortcutting: a polyline (N, 2) from start to goal.
 
     The end points are the exact start and goal; they must themselves keep the
-    clearance (the robot cannot start inside an inflated obstacle). Raises ValueError
-    when no path exists.
+    clearance (the robot cannot start inside an inflated obstacle). Every segment of
+    the result keeps ``params.clearance_m`` from the obstacles (certified: grid moves
+    by the inflation, connectors and shortcuts by :meth:`ObstacleMap.segment_clearance`).
+    Raises ValueError when no path exists.
     """
     params = params or PlannerParams()
     for name, xy in (("start", start_xy), ("goal", goal_xy)):
@@ -189,18 +193,30 @@ def plan_path(obstacles: ObstacleMap, start_xy, goal_xy, params: PlannerParams |
                 f"the robot needs {params.clearance_m:.3f} m"
             )
     grid = build_grid(obstacles, params)
-    cells = astar(grid, _nearest_free(grid, start_xy), _nearest_free(grid, goal_xy))
+    C, step = params.clearance_m, params.shortcut_step_m
+    first = _nearest_visible_free(grid, obstacles, start_xy, C, step)
+    last = _nearest_visible_free(grid, obstacles, goal_xy, C, step)
+    cells = astar(grid, first, last)
     if cells is None:
         raise ValueError(f"plan_path: no path from {tuple(start_xy)} to {tuple(goal_xy)}")
     pts = np.vstack([start_xy, grid.centre(cells), goal_xy])
-    return shortcut(pts, obstacles, params.clearance_m, params.shortcut_step_m)
+    return shortcut(pts, obstacles, C, step)
 
 
-def _nearest_free(grid: OccupancyGrid, xy) -> tuple[int, int]:
-    """The free cell nearest to ``xy`` (the start/goal's own cell may be blocked by the
-    half-diagonal allowance even though the point itself has the clearance)."""
+def _nearest_visible_free(grid: OccupancyGrid, obstacles, xy, clearance_m, step_m):
+    """The free cell nearest to ``xy`` whose straight connection keeps the clearance.
+
+    (The point's own cell may be blocked by the half-diagonal allowance even though the
+    point itself has the clearance; the connector is then checked like a shortcut, so
+    that every segment of the final path is certified.)
+    """
     free = np.argwhere(~grid.blocked)
     if len(free) == 0:
         raise ValueError("plan_path: every cell of the grid is blocked")
-    d = np.linalg.norm(grid.centre(free) - np.asarray(xy, dtype=float), axis=1)
-    return tuple(int(v) for v in free[np.argmin(d)])
+    xy = np.asarray(xy, dtype=float)
+    order = np.argsort(np.linalg.norm(grid.centre(free) - xy, axis=1))
+    for k in order[:400]:  # 400 cells: a 1 m square at 5 cm; beyond that, give up
+        centre = grid.centre(free[k])[0]
+        if obstacles.segment_clearance(xy, centre, step_m) >= clearance_m:
+            return tuple(int(v) for v in free[k])
+    raise ValueError(f"plan_path: no free grid cell in sight of {tuple(xy)}")
