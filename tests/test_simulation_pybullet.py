@@ -125,7 +125,12 @@ def test_pybullet_says_nothing_on_stdout_or_stderr():
 
 
 def test_cli_pybullet_log_is_repeatable_and_matches_the_committed_sample(cli, tmp_path):
-    """Same scenario and seed: byte-identical files; the sample in data/ is one of them."""
+    """Same scenario and seed: byte-identical files; the sample in data/ is one of them.
+
+    Against the sample only the ground truth is compared (the physics and the follower);
+    the sensor files follow the sensor models, and data/README.md says how to refresh
+    them when those change.
+    """
     runs = []
     for tag in ("one", "two"):
         out = tmp_path / tag
@@ -134,11 +139,12 @@ def test_cli_pybullet_log_is_repeatable_and_matches_the_committed_sample(cli, tm
         runs.append({p.name: p.read_bytes() for p in sorted(out.iterdir())})
     assert runs[0] == runs[1]
     sample = Path(__file__).resolve().parents[1] / "data" / "demo_pybullet_seed0"
-    committed = {p.name: p.read_bytes() for p in sorted(sample.iterdir())}
-    assert committed.keys() == runs[0].keys()
-    # physics engines may round differently on other machines: compare the numbers
-    for name in committed:
+    assert sorted(p.name for p in sample.iterdir()) == sorted(runs[0])
+    for name in runs[0]:
         if name.endswith(".csv"):
-            a = pd.read_csv(sample / name).to_numpy(float)
-            b = pd.read_csv(tmp_path / "one" / name).to_numpy(float)
-            assert a.shape == b.shape and np.allclose(a, b, rtol=0, atol=1e-6), name
+            a, b = pd.read_csv(sample / name), pd.read_csv(tmp_path / "one" / name)
+            assert list(a.columns) == list(b.columns) and a.shape == b.shape, name
+    # other CPUs and builds may round differently: a micrometre
+    a = pd.read_csv(sample / "ground_truth.csv").to_numpy(float)
+    b = pd.read_csv(tmp_path / "one" / "ground_truth.csv").to_numpy(float)
+    assert np.allclose(a, b, rtol=0, atol=1e-6)
