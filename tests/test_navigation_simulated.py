@@ -14,7 +14,7 @@ from indoorloc.navigation.obstacles import Box as ObstacleBox
 from indoorloc.navigation.safe_mode import SafeMode, SafeState
 from indoorloc.robot import PIONEER_3DX
 from indoorloc.sensors.sonar import SonarParams
-from indoorloc.simulation import KinematicLab, thesis_lab
+from indoorloc.simulation import KinematicLab, make_simulator, thesis_lab
 from indoorloc.simulation.scenarios import LAB_ROBOT_TRUE
 from indoorloc.simulation.world import Box
 
@@ -92,14 +92,17 @@ def test_odometry_with_a_miscalibrated_robot_drives_off_where_it_believes_it_is(
     assert true_turn == pytest.approx(-math.pi / 2 * ratio, abs=math.radians(1.0))
 
 
-def test_safe_mode_stops_the_robot_before_a_box_placed_in_the_simulated_lab():
+@pytest.mark.parametrize("engine", ["kinematic", "pybullet"])
+def test_safe_mode_stops_the_robot_before_a_box_placed_in_the_simulated_lab(engine):
     crate = Box(0.0, 0.75, (0.6, 0.2, 0.5), name="crate")  # across the robot's path
     world = replace(thesis_lab().flat(), obstacles=(crate,))
-    sim = KinematicLab(world=world, robot_true=LAB_ROBOT_TRUE, seed=5, start_pose=START)
+    sim = make_simulator(engine, world=world, robot_true=LAB_ROBOT_TRUE, seed=5,
+                         start_pose=START)  # fmt: skip
     mission = Mission((Mission.along([(0.0, 0.0), (0.0, 1.5)], params=PARAMS).waypoints[-1],),
                       params=PARAMS)  # fmt: skip
     safe = SafeMode()
-    run = run_mission(sim, fusion.make("ekf", sim.to_log()), mission, safe, t_max_s=20.0)
+    with sim:
+        run = run_mission(sim, fusion.make("ekf", sim.to_log()), mission, safe, t_max_s=20.0)
     states = [h[1] for h in safe.history[:4]]
     assert states == [SafeState.PAUSE, SafeState.BACK_OFF, SafeState.TURN, SafeState.CLEAR]
     (t_p, _, _), (t_b, _, pose_b), (_, _, pose_t), (_, _, pose_c) = safe.history[:4]
@@ -114,3 +117,17 @@ def test_safe_mode_stops_the_robot_before_a_box_placed_in_the_simulated_lab():
     near = min(footprint.distance(transform_points(q, mounts)).min() for q in run.true_poses)
     braking = 0.1**2 / (2 * PIONEER_3DX.max_accel_m_s2)
     assert near > 0.1 - 0.1 / SonarParams().rate_hz - braking - 0.02  # 2 cm: sonar noise
+
+
+def test_a_mission_in_the_pybullet_lab_on_the_ekf():
+    """Rigid-body physics, motors and a caster: the same loop, the same guarantees."""
+    sim = make_simulator("pybullet", robot_true=LAB_ROBOT_TRUE, seed=3, start_pose=START)
+    mission = Mission.along([(0.0, 0.0), (0.0, 1.0), (0.75, 1.0)], dwell_s=1.0, params=PARAMS)
+    with sim:
+        run = run_mission(sim, fusion.make("ekf", sim.to_log()), mission)
+    assert run.finished and len(run.arrivals) == len(mission.waypoints)
+    for arr in run.arrivals:
+        wp = mission.waypoints[arr.index]
+        est = arr.pose_reached
+        assert np.hypot(est[0] - wp.x_m, est[1] - wp.y_m) < 3 * PARAMS.goal_tolerance_m
+    assert run.arrival_errors_m().max() < 0.10  # within 1.25 m of the projector
