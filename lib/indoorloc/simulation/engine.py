@@ -94,7 +94,6 @@ class LabSimulator(ABC):
         self._k = 0  # physics steps taken
         self._wheel_rate = np.zeros(2)  # current wheel-rate targets (rad/s), after ramping
         self.need: np.ndarray | None = None  # steps of the current batch a sensor samples
-        self.commands: list[tuple[float, float, float]] = []
         self._setup()
         seq = np.random.SeedSequence(self.seed)
         models = sensors or build_sensor_models(self.rig_config, self.robot_true, self.world, seq)
@@ -153,9 +152,6 @@ class LabSimulator(ABC):
             raise ValueError("wheel speed commands must be finite")
         if vl.size == 0:
             return
-        t0 = self.t_s
-        for i, (a, b) in enumerate(zip(vl, vr, strict=True)):
-            self.commands.append((t0 + i / self.control_rate_hz, float(a), float(b)))
         targets = self._ramp(np.column_stack([vl, vr]))
         k = np.arange(self._k + 1, self._k + 1 + len(targets))
         self.need = self.rig.needed(k)
