@@ -131,3 +131,13 @@ def test_a_mission_in_the_pybullet_lab_on_the_ekf():
         est = arr.pose_reached
         assert np.hypot(est[0] - wp.x_m, est[1] - wp.y_m) < 3 * PARAMS.goal_tolerance_m
     assert run.arrival_errors_m().max() < 0.10  # within 1.25 m of the projector
+
+
+@pytest.mark.parametrize("method", fusion.method_names())
+def test_any_registered_estimator_can_drive_a_mission(method):
+    """Every localization method of the fusion chapters closes the loop (a 0.5 m leg)."""
+    sim = KinematicLab(robot_true=LAB_ROBOT_TRUE, seed=3, start_pose=START)
+    mission = Mission.along([(0.0, 0.0), (0.0, 0.5)], dwell_s=0.5, params=PARAMS)
+    run = run_mission(sim, fusion.make(method, sim.to_log()), mission, t_max_s=120.0)
+    assert run.finished
+    assert run.arrival_errors_m().max() < 0.15  # within 0.5 m of the projector

@@ -8,7 +8,7 @@ import numpy as np
 
 from ..geometry import angle_diff
 from ..navigation.controller import ControllerParams
-from ..navigation.mission import Mission, run_ideal, run_mission
+from ..navigation.mission import Mission, Waypoint, run_ideal, run_mission
 from ..navigation.obstacles import Box, ObstacleMap
 from ..navigation.planner import PlannerParams, plan_path
 from ..navigation.safe_mode import SafeMode
@@ -106,8 +106,6 @@ def planned_route(start_xy=(-1.5, -1.5), goal_xy=(1.5, 1.2), params: PlannerPara
 def safe_mode_episode():
     """The robot drives at a box on an ideal unicycle; the safe mode's timeline."""
     lab = ObstacleMap(boxes=(Box(1.0, -0.5, 1.3, 0.5),))
-    from ..navigation.mission import Waypoint
-
     safe = SafeMode()
     ring = SonarRing(SonarParams(), np.random.default_rng(0))
     run = run_ideal(Mission((Waypoint(1.8, 0.0, 0.0),)), (0.0, 0.1, 0.2), safe_mode=safe,
