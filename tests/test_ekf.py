@@ -257,6 +257,6 @@ def test_coloured_ekf_learns_an_unknown_heading_offset():
     coloured = make("ekf_coloured", blind)
     _, dth_plain = _errors(localize(blind, plain), log.ground_truth)
     _, dth_col = _errors(localize(blind, coloured), log.ground_truth)
-    off, sd = coloured.beacon_errors[3], math.sqrt(coloured.P[-1, -1])
+    off, sd = coloured.beacon_errors[5], math.sqrt(coloured.P[-1, -1])
     assert abs(off - yaw) < max(3 * sd, math.radians(1.0))
     assert np.sqrt(np.mean(dth_col**2)) < 0.5 * np.sqrt(np.mean(dth_plain**2))

@@ -12,7 +12,7 @@ beacon outages and a kidnapping.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 import pandas as pd
@@ -20,8 +20,17 @@ import pandas as pd
 from ..fusion.ekf import EKFParams
 from ..logs import Log
 from ..robot import PIONEER_3DX
+from . import register
 
-__all__ = ["MatchedConfig", "matched_log"]
+__all__ = [
+    "STOPS",
+    "MatchedConfig",
+    "kidnap_study",
+    "lab_comparison",
+    "matched_log",
+    "nees_study",
+    "scale_study",
+]
 
 
 @dataclass(frozen=True)
@@ -125,9 +134,11 @@ def matched_log(
         truth[k + 1] = nx, ny, math.remainder(th + dth, 2 * math.pi)
         if kidnap_k is not None and k + 1 == kidnap_k:
             truth[k + 1] = c.kidnap_to
-    # gyro sample at t_k covers (t_k, t_k+1]; the filter's heading error grows by q dt
+    # gyro sample at t_k covers (t_k, t_k+1]; the filter's heading error grows by
+    # (q + k |rate|) dt
     moving = drive > 0
-    g_noise = rng.normal(0.0, math.sqrt(p.gyro_rate_var_rad2_s / dt), n)
+    rate_var = p.gyro_rate_var_rad2_s + p.gyro_scale_var_per_rad * np.abs(w_true)
+    g_noise = rng.normal(0.0, 1.0, n) * np.sqrt(rate_var / dt)
     still_noise = rng.normal(0.0, p.gyro_sample_std_rad_s, n)
     gyro = w_true + c.gyro_bias_rad_s + np.where(moving, g_noise, still_noise)
     # wheel speeds at t_k+1 describe (t_k, t_k+1]; they carry the logged (not true) motion
@@ -207,3 +218,170 @@ def _landmark_obs(rng, c: MatchedConfig, p: EKFParams, t, truth, lms) -> pd.Data
             rb = math.remainder(b + rng.normal(0.0, p.landmark_bearing_std_rad), 2 * math.pi)
             rows.append((t[k], lid, r + rng.normal(0.0, sr), rb))
     return pd.DataFrame(rows, columns=["t", "landmark_id", "range", "bearing"])
+
+
+# --- experiments ---------------------------------------------------------------------
+STOPS = MatchedConfig(duration_s=60.0, stop_every_s=10.0, stop_s=3.0)
+"""The standard matched run: a minute of wandering with a 3 s stop every 10 s."""
+
+
+def nees_study(n_runs: int = 30, seed: int = 0, config: MatchedConfig = STOPS) -> dict:
+    """Run-averaged NEES over time for ``n_runs`` matched runs (one batch filter).
+
+    For a consistent filter, ``n_runs * mean NEES`` at an instant is chi2(3 n_runs):
+    the returned band is its two-sided 95 % interval divided by ``n_runs``.
+    """
+    from scipy.stats import chi2
+
+    from ..evaluation import associate, nees
+    from ..fusion.batch import run_logs
+
+    logs = [matched_log(np.random.default_rng(seed + k), config) for k in range(n_runs)]
+    out = run_logs(logs)
+    rows = []
+    for i, log in enumerate(logs):
+        est = _frame(out["t"], out["x"][i], out["P"][i])
+        rows.append(nees(associate(log.ground_truth, est)))
+    ne = np.array(rows)
+    avg = ne.mean(axis=0)
+    lo, hi = chi2.ppf(0.025, 3 * n_runs) / n_runs, chi2.ppf(0.975, 3 * n_runs) / n_runs
+    bias_err = out["x"][:, -1, 3] - config.gyro_bias_rad_s
+    return {
+        "t": out["t"],
+        "nees_avg": avg,
+        "band": (float(lo), float(hi)),
+        "inside_frac": float(((avg > lo) & (avg < hi)).mean()),
+        "nees_mean": float(ne.mean()),
+        "bias_final_rad_s": out["x"][:, -1, 3],
+        "bias_nees_mean": float(np.mean(bias_err**2 / out["P"][:, -1, 3, 3])),
+    }
+
+
+def _frame(t, x, P) -> pd.DataFrame:
+    from ..fusion.base import COV_COLUMNS
+
+    idx = {"cov_xx": (0, 0), "cov_xy": (0, 1), "cov_xt": (0, 2)}
+    idx |= {"cov_yy": (1, 1), "cov_yt": (1, 2), "cov_tt": (2, 2)}
+    est = pd.DataFrame({"t": t, "x": x[:, 0], "y": x[:, 1], "theta": x[:, 2]})
+    for c in COV_COLUMNS:
+        est[c] = P[:, idx[c][0], idx[c][1]]
+    return est
+
+
+LAB_METHODS = ("odometry", "gyrodometry", "northstar", "method1", "method2", "ekf", "ekf_coloured")
+
+
+def lab_comparison(seed: int = 0, scenario: str = "exp2", methods=LAB_METHODS) -> dict:
+    """The thesis's methods and the filters on one simulated run (kinematic twin).
+
+    The run is calibrated the thesis's way first (epsilon from protractor turns, gyro
+    bias from the stops: :func:`~indoorloc.experiments.fusion_thesis.simulated_run`);
+    every method reads the same ``[calibration]``. Returns the log, the estimates and
+    the scores (:func:`~indoorloc.experiments.fusion_thesis.score`).
+    """
+    import warnings
+
+    from .fusion_thesis import run_methods, score, simulated_run
+
+    log = simulated_run(scenario, seed)
+    with warnings.catch_warnings():
+        # the thesis's methods may warn about their own choices; the scores show them
+        warnings.simplefilter("ignore", RuntimeWarning)
+        est = run_methods(log, methods)
+    return {"log": log, "estimates": est, "scores": score(log, est)}
+
+
+def kidnap_study(seed: int = 0, config: MatchedConfig | None = None) -> dict:
+    """Position error against time of the PF (no prior) and the EKF (home prior) when
+    the robot is carried away at ``kidnap_at_s``; beacon fixes, and landmarks only."""
+    from ..fusion.base import localize
+
+    base = config or replace(
+        STOPS, kidnap_at_s=30.0, floor_min_m=(-1.0, -1.0), floor_max_m=(2.0, 2.0)
+    )
+    lm = replace(
+        base,
+        beacon_period_s=0.0,
+        landmark_period_s=0.2,
+        floor_min_m=(-0.5, -0.5),
+        floor_max_m=(3.5, 3.5),
+    )
+    out = {}
+    for name, cfg, method in (
+        ("pf_beacon", base, "pf"),
+        ("ekf_beacon", base, "ekf"),
+        ("pf_landmarks", lm, "pf"),
+    ):
+        log = matched_log(np.random.default_rng(seed), cfg)
+        est = localize(log, method, landmarks=log.landmarks)
+        gt = log.ground_truth
+        e = np.hypot(est.x - np.interp(est.t, gt.t, gt.x), est.y - np.interp(est.t, gt.t, gt.y))
+        out[name] = {"t": est.t.to_numpy(), "error_m": e.to_numpy()}
+        k = cfg.kidnap_at_s
+        after = est.t.to_numpy() > k
+        ok = e.to_numpy() < 0.1
+        # recovery: first time after the kidnap from which the error stays below 10 cm
+        # for the next 5 s
+        t_after = est.t.to_numpy()[after]
+        good = ok[after]
+        rec = next(
+            (
+                t - k
+                for j, t in enumerate(t_after)
+                if good[j : j + np.searchsorted(t_after[j:], t + 5.0)].all()
+            ),
+            math.nan,
+        )
+        out[name]["recovery_s"] = float(rec)
+    return out
+
+
+def scale_study(seeds: int = 3, scale_error: float = 0.03, duration_s: float = 60.0) -> dict:
+    """Does a gyro scale-factor state pay? Heading and position RMSE with and without.
+
+    The matched logs' gyro reads ``(1 + scale_error)`` times the true rate; the filters
+    are :class:`~indoorloc.fusion.ekf.FilterpyEKF` without and with the fifth state.
+    """
+    from ..evaluation import evaluate
+    from ..fusion.base import localize
+    from ..fusion.ekf import FilterpyEKF, GyroScaleParams
+
+    res = {"without": [], "with": []}
+    for s in range(seeds):
+        log = matched_log(np.random.default_rng(500 + s), replace(STOPS, duration_s=duration_s))
+        g = log.gyro.copy()
+        b = STOPS.gyro_bias_rad_s
+        g["omega_z"] = (1.0 + scale_error) * (g["omega_z"] - b) + b
+        log = Log(log.meta, {**log.streams, "gyro": g})
+        for key, scale in (("without", None), ("with", GyroScaleParams())):
+            est = FilterpyEKF(log.robot, log.meta, scale=scale)
+            r = evaluate(log.ground_truth, localize(log, est))
+            res[key].append((r["ate_rmse_m"], r["heading_rmse_deg"], r["nees_mean"]))
+    summary = {}
+    for key, rows in res.items():
+        a = np.array(rows)
+        summary[key] = {
+            "ate_rmse_m": float(a[:, 0].mean()),
+            "heading_rmse_deg": float(a[:, 1].mean()),
+            "nees_mean": float(a[:, 2].mean()),
+        }
+    return {"scale_error": scale_error, "seeds": seeds, **summary}
+
+
+@register("consistent-filter", "EKF consistency, thesis methods vs EKF, kidnapped robot, speed")
+def consistent_filter(seed: int = 0, seeds: int = 1, quick: bool = False) -> dict:
+    from ..benchmarks.fusion import fusion_rates
+    from ..evaluation import json_safe
+
+    ne = nees_study(n_runs=10 if quick else 30, seed=seed)
+    lab = lab_comparison(seed + 1, scenario="exp1-x" if quick else "exp2")
+    kid = kidnap_study(seed)
+    return json_safe(
+        {
+            "nees": {k: ne[k] for k in ("band", "inside_frac", "nees_mean", "bias_nees_mean")},
+            "lab": {"scenario": "exp1-x" if quick else "exp2", "scores": lab["scores"]},
+            "kidnap_recovery_s": {k: v["recovery_s"] for k, v in kid.items()},
+            "scale_factor": scale_study(seeds=2 if quick else 3),
+            "speed": fusion_rates(quick=True),
+        }
+    )

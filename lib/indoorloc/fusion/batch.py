@@ -23,7 +23,7 @@ from ..geometry import wrap_angle
 from ..logs import Log
 from ..robot import PIONEER_3DX, DiffDriveParams
 from .base import start_pose
-from .ekf import EKFParams, _chi2_gates, sensor_mount, sensor_param
+from .ekf import EKFParams, _calibration, _chi2_gates, sensor_mount, sensor_param
 
 __all__ = ["BatchEKF", "run_logs"]
 
@@ -75,7 +75,8 @@ class BatchEKF:
         if gyro:
             dth = np.where(moving, (w - x[:, 3]) * dt, 0.0)
             f23 = np.where(moving, -dt, 0.0)
-            q_th = np.where(moving, p.gyro_rate_var_rad2_s * dt, 0.0)
+            rate_var = p.gyro_rate_var_rad2_s + p.gyro_scale_var_per_rad * np.abs(w - x[:, 3])
+            q_th = np.where(moving, rate_var * dt, 0.0)
         else:
             dth = np.where(moving, w * dt, 0.0)
             f23 = np.zeros(self.M)
@@ -219,6 +220,8 @@ def run_logs(
     if pose0 is None:  # each run's own first reference pose, as localize() starts
         pose0 = np.array([start_pose(lg)[1] for lg in logs])
     ekf.start(pose0)
+    cal = _calibration(lg0.meta, robot)
+    ekf.x[:, 3] = cal["gyro_bias_rad_s"]
     wh = lg0.wheels
     arrays = {}
     if wh is not None:
@@ -229,7 +232,7 @@ def run_logs(
     if lg0.odometry is not None:
         arrays["odometry"] = _stack(logs, "odometry", ["v", "omega"])
     if lg0.gyro is not None:
-        arrays["gyro"] = _stack(logs, "gyro", ["omega_z"])[:, :, 0]
+        arrays["gyro"] = _stack(logs, "gyro", ["omega_z"])[:, :, 0] / cal["gyro_scale"]
     if lg0.beacon is not None:
         has_var = "var_x" in lg0.beacon
         cols = ["x", "y", "theta"] + (["var_x", "var_y", "var_theta"] if has_var else [])
@@ -279,10 +282,11 @@ def run_logs(
             else:
                 vl, vr = a[:, i, 0], a[:, i, 1]
                 stationary = (np.abs(vl) < tol) & (np.abs(vr) < tol)
-            v, w_wheels = 0.5 * (vl + vr), (vr - vl) / robot.wheelbase_m
+            vl, vr = vl * cal["c_left"], vr * cal["c_right"]
+            v, w_wheels = 0.5 * (vl + vr), (vr - vl) / cal["wheelbase_m"]
             advance(t)
         elif stream == "odometry":
-            v, w_wheels = a[:, i, 0], a[:, i, 1]
+            v, w_wheels = a[:, i, 0], a[:, i, 1] / cal["epsilon"]
             stationary = (np.abs(v) < tol) & (np.abs(w_wheels * robot.wheelbase_m) < tol)
             advance(t)
         elif stream == "gyro":

@@ -139,9 +139,12 @@ class EKFParams:
     """Along-track variance per metre travelled: 2 cm after 1 m (wheel size error, slip)."""
     lateral_var_m2_per_m: float = 1e-4
     """Cross-track variance per metre (1 cm after 1 m): keeps P well conditioned."""
-    gyro_rate_var_rad2_s: float = 1e-5
-    """Heading random walk from the gyro (rad^2/s); ADXRS150's 0.05 deg/s/sqrt(Hz) is
-    7.6e-7, the rest covers its unmodelled scale-factor error (Eq. 10)."""
+    gyro_rate_var_rad2_s: float = 1e-6
+    """Heading random walk from the gyro (rad^2/s): ADXRS150's 0.05 deg/s/sqrt(Hz) is
+    7.6e-7."""
+    gyro_scale_var_per_rad: float = 1e-4
+    """Heading variance per radian turned on the gyro: a 1 % scale-factor uncertainty
+    left after calibration (Eq. 10), spread as a random walk in the angle turned."""
     wheel_heading_var_rad2_per_m: float = 1e-3
     """Heading variance per metre when the wheels give the yaw (no gyro): 1.8 deg/m."""
     wheel_heading_var_rad2_per_rad: float = 4e-3
@@ -269,6 +272,24 @@ def process_noise(p: EKFParams, x, x_new, dt: float, dP: float, q_th: float, g_t
     return Q
 
 
+def _calibration(meta: dict, robot) -> dict:
+    """The log's ``[calibration]`` table (thesis Sec. 4.2-4.3, UMBmark) with defaults.
+
+    Wheel travel scales by c_left / c_right, the wheelbase by epsilon (Eq. 8); the gyro
+    is divided by its scale, so the bias state starts from bias / scale (Eq. 10).
+    """
+    cal = (meta or {}).get("calibration", {})
+    scale = float(cal.get("gyro_scale", 1.0))
+    return {
+        "c_left": float(cal.get("c_left", 1.0)),
+        "c_right": float(cal.get("c_right", 1.0)),
+        "epsilon": float(cal.get("epsilon", 1.0)),
+        "wheelbase_m": robot.wheelbase_m * float(cal.get("epsilon", 1.0)),
+        "gyro_scale": scale,
+        "gyro_bias_rad_s": float(cal.get("gyro_bias_rad_s", 0.0)) / scale,
+    }
+
+
 def _chi2_gates(prob: float) -> dict[int, float]:
     return {k: float(chi2.ppf(prob, k)) for k in (1, 2, 3)}
 
@@ -296,6 +317,7 @@ class EKF(Estimator):
         self.params = params or EKFParams()
         self.landmarks = _landmark_map(landmarks)
         self.beacon_mount = sensor_mount(self.meta, "beacon")
+        self.calibration = _calibration(self.meta, self.robot)
         lat = self.params.beacon_latency_s
         self.beacon_latency_s = (
             sensor_param(self.meta, "beacon", "latency_s", 0.0) if lat is None else lat
@@ -311,7 +333,7 @@ class EKF(Estimator):
     def start(self, t_s: float, pose0, cov0=None) -> None:
         p = self.params
         x, y, th = (float(v) for v in pose0)
-        self._x = [x, y, _wrap(th), 0.0]
+        self._x = [x, y, _wrap(th), self.calibration["gyro_bias_rad_s"]]
         P = np.diag(
             [
                 p.initial_xy_std_m**2,
@@ -380,13 +402,14 @@ class EKF(Estimator):
     # --- motion ------------------------------------------------------------------------
     def on_odometry(self, t_s: float, d: dict):
         # Like wheel speeds: the sample stands for the interval it ends.
-        self._v, self._w_wheels = float(d["v"]), float(d["omega"])
+        self._v = float(d["v"])
+        self._w_wheels = float(d["omega"]) / self.calibration["epsilon"]
         s = self.params.stationary_speed_m_s
         self._stationary = abs(self._v) < s and abs(self._w_wheels * self.robot.wheelbase_m) < s
         self._advance(t_s)
 
     def on_wheels(self, t_s: float, d: dict):
-        r = self.robot
+        r, cal = self.robot, self.calibration
         if "ticks_left" in d:
             tl, tr = float(d["ticks_left"]), float(d["ticks_right"])
             prev, t_prev = self._ticks, self._t_wheels
@@ -401,15 +424,16 @@ class EKF(Estimator):
             vl, vr = float(d["v_left"]), float(d["v_right"])
             s = self.params.stationary_speed_m_s
             still = abs(vl) < s and abs(vr) < s
+        vl, vr = vl * cal["c_left"], vr * cal["c_right"]
         # Counts are the travel of the interval just ended: apply them to it (Eq. 1-2).
         self._v = 0.5 * (vl + vr)
-        self._w_wheels = (vr - vl) / r.wheelbase_m
+        self._w_wheels = (vr - vl) / cal["wheelbase_m"]
         self._stationary = still
         self._advance(t_s)
 
     def on_gyro(self, t_s: float, d: dict):
         self._advance(t_s)
-        w = float(d["omega_z"])
+        w = float(d["omega_z"]) / self.calibration["gyro_scale"]
         self._w_gyro, self._t_gyro = w, t_s
         if self._stationary:
             self._zero_rate_update(t_s, w)
@@ -425,7 +449,8 @@ class EKF(Estimator):
         if self._stationary:  # no wheel motion: no turn (the zero-rate update's premise)
             gyro, w, q_th = False, 0.0, 0.0
         elif self._w_gyro is not None and t_s - self._t_gyro <= p.gyro_timeout_s:
-            gyro, w, q_th = True, self._w_gyro, p.gyro_rate_var_rad2_s * dt
+            gyro, w = True, self._w_gyro
+            q_th = (p.gyro_rate_var_rad2_s + p.gyro_scale_var_per_rad * abs(w - self._x[3])) * dt
         else:
             gyro, w = False, self._w_wheels
             q_th = p.wheel_heading_var_rad2_per_m * abs(dP) + (
@@ -802,24 +827,32 @@ class BeaconErrorParams:
     corr_length_m: float = 0.5
     """Travel over which the slowly varying error decorrelates (the ceiling's relief as
     the detector sees it changes; a choice: the thesis gives none)."""
-    white_frac: float = 0.1
+    white_frac: float = 0.5
     """Share of a fix's error variance that is new in every frame; the rest is the slow
-    part. The simulator's fixes have a lag-one error correlation of 0.93 at 10 Hz."""
+    part. The simulator's fixes have a lag-one error correlation of 0.93 at 10 Hz, but
+    the exponential correlation is only a model of it: among 0.1, 0.3 and 0.5, one
+    half gave the best ATE and NEES on simulated experiment 2, seed 0 (the chapter
+    scores seed 1)."""
+    offset_xy_std_m: float = 0.1
+    """Prior on a constant position offset of the beacon's room frame (a tilted
+    projector, a mis-surveyed origin): the thesis's 5-6 cm near home, doubled."""
     theta_offset_std_rad: float = math.radians(5.0)
     """Prior on the constant heading offset (thesis: 2-5 deg heading error near home)."""
-    theta_offset_rw_rad2_s: float = 1e-8
+    offset_rw_var_s: float = 1e-8
+    """Random walk of the offsets (m^2/s and rad^2/s): constants, with a little freedom."""
 
 
 @register_method("ekf_coloured")
 class ColouredBeaconEKF(FilterpyEKF):
-    """:class:`FilterpyEKF` plus four beacon-error states: (ex, ey, etheta) slow errors
-    and a constant heading offset.
+    """:class:`FilterpyEKF` plus six beacon-error states: slow errors (ex, ey, etheta)
+    and constant offsets (ox, oy, otheta).
 
     The slow errors are first-order Gauss-Markov in distance travelled,
     ``phi = exp(-|dP| / corr_length_m)``, with a spread that follows the sensor: each
     fix's reported variance (or :class:`BeaconNoise`) times ``1 - white_frac``; when the
     spread changes, the error state is rescaled with it (a scaled Gauss-Markov process).
-    The heading offset is the in-filter alternative to :func:`calibrate_mount_yaw`.
+    The offsets are the frame's tilt or mis-survey and the detector's yaw in its housing:
+    the heading offset is the in-filter alternative to :func:`calibrate_mount_yaw`.
     """
 
     def __init__(self, robot=None, meta=None, params=None, landmarks=None, scale=None,
@@ -827,7 +860,7 @@ class ColouredBeaconEKF(FilterpyEKF):
         self.errors = errors or BeaconErrorParams()
         super().__init__(robot, meta, params, landmarks, scale)
         self.i_err = self.n_state
-        self.n_state += 4
+        self.n_state += 6
         self.kf = _StatePassingEKF(self.n_state, 1)
         self.kf.x = np.zeros(self.n_state)
 
@@ -842,12 +875,13 @@ class ColouredBeaconEKF(FilterpyEKF):
         P[:, i:] = 0.0
         P[i, i] = P[i + 1, i + 1] = self._slow_std[0] ** 2
         P[i + 2, i + 2] = self._slow_std[1] ** 2
-        P[i + 3, i + 3] = e.theta_offset_std_rad**2
+        P[i + 3, i + 3] = P[i + 4, i + 4] = e.offset_xy_std_m**2
+        P[i + 5, i + 5] = e.theta_offset_std_rad**2
         self.kf.P = P
 
     @property
     def beacon_errors(self) -> np.ndarray:
-        """Current estimate of the beacon's (ex_m, ey_m, etheta_rad, theta_offset_rad)."""
+        """Current beacon errors (ex_m, ey_m, etheta_rad, ox_m, oy_m, otheta_rad)."""
         return self.kf.x[self.i_err :].copy()
 
     def _error_states_predict(self, x_new, F, Q, dt: float, dP: float) -> None:
@@ -858,7 +892,7 @@ class ColouredBeaconEKF(FilterpyEKF):
         x_new[i : i + 3] *= phi
         Q[i, i] = Q[i + 1, i + 1] = sxy**2 * (1.0 - phi * phi)
         Q[i + 2, i + 2] = sth**2 * (1.0 - phi * phi)
-        Q[i + 3, i + 3] = e.theta_offset_rw_rad2_s * dt
+        Q[i + 3, i + 3] = Q[i + 4, i + 4] = Q[i + 5, i + 5] = e.offset_rw_var_s * dt
 
     def _rescale(self, sxy: float, sth: float) -> None:
         """The slow error's spread changed: rescale its states (x and the rows of P)."""
@@ -872,11 +906,11 @@ class ColouredBeaconEKF(FilterpyEKF):
 
     def _beacon_errors(self, px, py, pth, H):
         i = self.i_err
-        ex, ey, eth, off = self.kf.x[i : i + 4]
+        ex, ey, eth, ox, oy, oth = self.kf.x[i : i + 6]
         Hn = np.zeros((3, self.n_state))
         Hn[:, :4] = H
-        Hn[0, i] = Hn[1, i + 1] = Hn[2, i + 2] = Hn[2, i + 3] = 1.0
-        return px + ex, py + ey, _wrap(pth + eth + off), Hn
+        Hn[:, i : i + 3] = Hn[:, i + 3 : i + 6] = np.eye(3)
+        return px + ex + ox, py + ey + oy, _wrap(pth + eth + oth), Hn
 
     def on_beacon(self, t_s: float, d: dict):
         e = self.errors

@@ -206,8 +206,9 @@ class ParticleFilter(Estimator):
         if self._stationary:
             dth, q_th = 0.0, 0.0
         elif self._w_gyro is not None and t_s - self._t_gyro <= q.gyro_timeout_s:
-            dth = (self._w_gyro - p.gyro_bias_rad_s) * dt
-            q_th = q.gyro_rate_var_rad2_s * dt
+            rate = self._w_gyro - p.gyro_bias_rad_s
+            dth = rate * dt
+            q_th = (q.gyro_rate_var_rad2_s + q.gyro_scale_var_per_rad * abs(rate)) * dt
         else:
             dth = self._w_wheels * dt
             q_th = q.wheel_heading_var_rad2_per_m * abs(dP) + (
