@@ -156,6 +156,7 @@ def mission_scores(mission: Mission, run) -> dict:
     wps = np.array([mission.waypoints[a.index].pose for a in run.arrivals])
     miss = np.hypot(*(run.true_poses[idx, :2] - wps[:, :2]).T)
     head = np.degrees(np.abs(angle_diff(run.true_poses[idx, 2], wps[:, 2])))
+    eq27 = eq27_error_percent(run)
     return {
         "stops": len(run.arrivals),
         "finished": bool(run.finished),
@@ -163,7 +164,28 @@ def mission_scores(mission: Mission, run) -> dict:
         "truth_to_waypoint_m": {"max": float(miss.max()), "final": float(miss[-1])},
         "truth_heading_error_deg": {"max": float(head.max())},
         "duration_s": float(run.t_s[-1]),
+        "eq27_percent": {"min": float(eq27.min()), "max": float(eq27.max())},
     }
+
+
+def eq27_error_percent(run, min_travel_m: float = 0.5) -> np.ndarray:
+    """Thesis Eq. 27 at each stop: |truth - estimate| / distance travelled so far, in %.
+
+    Stops before ``min_travel_m`` of travel are left out (the ratio of two small
+    numbers says little).
+    """
+    travelled = np.concatenate(
+        [[0.0], np.cumsum(np.hypot(*np.diff(run.true_poses[:, :2], axis=0).T))]
+    )
+    idx = np.searchsorted(run.t_s, [a.t_rest_s for a in run.arrivals])
+    keep = travelled[idx] >= min_travel_m
+    return 100.0 * run.arrival_errors_m()[keep] / travelled[idx][keep]
+
+
+THESIS_TABLE3_EXP2_PERCENT = {"odometry": (5.5, 15.0), "gyrodometry": (5.5, 6.5),
+                              "northstar": (4.5, 10.0), "method1": (4.5, 6.5),
+                              "method2": (4.0, 4.5)}  # fmt: skip
+"""Thesis Table 3, experiment 2: min and max error (Eq. 27) of each method, in %."""
 
 
 @register("navigation", "go-to-pose convergence from random start/goal pairs (Sec. 4.8)")
