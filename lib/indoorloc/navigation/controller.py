@@ -123,7 +123,7 @@ def branch_errors(rho: float, gamma: float, delta: float, reverse: bool):
 
 
 def heading_error(pose, goal) -> float:
-    """theta - theta_g wrapped to [-pi, pi)."""
+    """theta - theta_g wrapped to [-pi, pi]."""
     return _wrap(float(pose[2]) - float(goal[2]))
 
 
