@@ -4,11 +4,13 @@ parts:
   - caption: The thesis, rebuilt
     chapters:
       - file: notebooks/odometry
+      - file: notebooks/sensors
       - file: notebooks/simulated_lab
       - file: notebooks/speed_estimation
       - file: notebooks/calibration
       - file: notebooks/gyrodometry
       - file: notebooks/northstar_fusion
+      - file: notebooks/consistent_filter
       - file: notebooks/navigation
   - caption: Appendices
     chapters:
