@@ -260,3 +260,19 @@ def test_coloured_ekf_learns_an_unknown_heading_offset():
     off, sd = coloured.beacon_errors[5], math.sqrt(coloured.P[-1, -1])
     assert abs(off - yaw) < max(3 * sd, math.radians(1.0))
     assert np.sqrt(np.mean(dth_col**2)) < 0.5 * np.sqrt(np.mean(dth_plain**2))
+
+
+def test_late_stamped_fixes_are_carried_forward():
+    """Fixes stamped 0.1 s after the pose they show (Northstar's latency), at 0.4 m/s:
+    4 cm of travel. Carried forward by dead reckoning they are as good as fresh ones."""
+    cfg = replace(STOPS, speed_m_s=0.4, beacon_latency_s=0.1)
+    log = matched_log(np.random.default_rng(17), cfg)
+    fresh = matched_log(np.random.default_rng(17), replace(cfg, beacon_latency_s=0.0))
+    rms = lambda e: float(np.sqrt(np.mean(e**2)))  # noqa: E731
+    comp = rms(_errors(localize(log, "ekf"), log.ground_truth)[0])
+    naive = rms(
+        _errors(localize(log, "ekf", params=EKFParams(beacon_latency_s=0.0)), log.ground_truth)[0]
+    )
+    ideal = rms(_errors(localize(fresh, "ekf"), fresh.ground_truth)[0])
+    assert comp < 1.1 * ideal
+    assert naive > 1.3 * comp

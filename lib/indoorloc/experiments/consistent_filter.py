@@ -65,6 +65,9 @@ class MatchedConfig:
     """Inside Northstar's good field (1.24 m from the origin), 1-2 m from the wander."""
     floor_min_m: tuple[float, float] = (-0.5, -0.5)
     floor_max_m: tuple[float, float] = (3.5, 3.5)
+    beacon_latency_s: float = 0.0
+    """A fix is stamped this long after the pose it describes (Northstar: up to 100 ms);
+    written to ``[sensors.northstar.params] latency_s``."""
     write_variances: bool = False
     """Write the fixes' var_x/var_y/var_theta columns (a sensor that reports its noise)."""
 
@@ -161,7 +164,8 @@ def matched_log(
         "robot": robot.to_dict(),
         "sensors": {
             "northstar": {
-                "mount": dict(zip(("x_m", "y_m", "theta_rad"), c.beacon_mount, strict=True))
+                "mount": dict(zip(("x_m", "y_m", "theta_rad"), c.beacon_mount, strict=True)),
+                "params": {"latency_s": c.beacon_latency_s},
             },
             "landmark_obs": {
                 "mount": dict(zip(("x_m", "y_m", "theta_rad"), c.landmark_mount, strict=True))
@@ -196,7 +200,8 @@ def _beacon(rng, c: MatchedConfig, p: EKFParams, t, truth) -> pd.DataFrame:
     z[bad, :2] = rng.uniform(lo, hi, (int(bad.sum()), 2))
     z[bad, 2] = rng.uniform(-math.pi, math.pi, int(bad.sum()))
     z[:, 2] = np.remainder(z[:, 2] + math.pi, 2 * math.pi) - math.pi
-    out = pd.DataFrame({"t": t[idx], "x": z[:, 0], "y": z[:, 1], "theta": z[:, 2]})
+    t_fix = t[idx] + c.beacon_latency_s
+    out = pd.DataFrame({"t": t_fix, "x": z[:, 0], "y": z[:, 1], "theta": z[:, 2]})
     if c.write_variances:
         out["var_x"] = out["var_y"] = std[:, 0] ** 2
         out["var_theta"] = std[:, 1] ** 2
