@@ -276,3 +276,15 @@ def test_late_stamped_fixes_are_carried_forward():
     ideal = rms(_errors(localize(fresh, "ekf"), fresh.ground_truth)[0])
     assert comp < 1.1 * ideal
     assert naive > 1.3 * comp
+
+
+@settings(max_examples=100, deadline=None)
+@given(st.integers(2, 3), st.integers(0, 2**31), st.floats(1e-6, 1e3))
+def test_small_inverse_by_cofactors(n, seed, scale):
+    """The hand-written 2x2/3x3 inverse the update uses, against the identity."""
+    from indoorloc.fusion.ekf import _inv_small
+
+    A = np.random.default_rng(seed).normal(size=(n, n))
+    S = scale * (A @ A.T + 0.1 * np.eye(n))
+    cond = np.linalg.cond(S)
+    assert np.abs(_inv_small(S) @ S - np.eye(n)).max() < 1e-12 * cond

@@ -290,6 +290,42 @@ def _calibration(meta: dict, robot) -> dict:
     }
 
 
+_UPPER = np.array([0, 1, 2, 3, 5, 6, 7, 10, 11, 15])
+"""Flat indices of a 4x4 matrix's upper triangle, row by row (the order of EKF._p)."""
+_FULL_FROM_UPPER = np.array([[0, 1, 2, 3], [1, 4, 5, 6], [2, 5, 7, 8], [3, 6, 8, 9]])
+"""Where each entry of the full 4x4 P sits in EKF._p."""
+_EYE = {n: np.eye(n) for n in range(1, 11)}
+
+
+def _inv_small(S: np.ndarray) -> np.ndarray:
+    """Inverse of a 2x2 or 3x3 innovation covariance by cofactors (numpy's LAPACK call
+    costs ten times more at this size); larger ones go to numpy."""
+    n = len(S)
+    if n == 2:
+        (a, b), (c, d) = S.tolist()
+        det = a * d - b * c
+        return np.array([[d, -b], [-c, a]]) / det
+    if n == 3:
+        (a, b, c), (d, e, f), (g, h, i) = S.tolist()
+        A, B, C = e * i - f * h, f * g - d * i, d * h - e * g
+        det = a * A + b * B + c * C
+        return (
+            np.array(
+                [
+                    [A, c * h - b * i, b * f - c * e],
+                    [B, a * i - c * g, c * d - a * f],
+                    [C, b * g - a * h, a * e - b * d],
+                ]
+            )
+            / det
+        )
+    return np.linalg.inv(S)
+
+
+def _diag3(a: float, b: float, c: float) -> np.ndarray:
+    return np.array([[a, 0.0, 0.0], [0.0, b, 0.0], [0.0, 0.0, c]])
+
+
 def _chi2_gates(prob: float) -> dict[int, float]:
     return {k: float(chi2.ppf(prob, k)) for k in (1, 2, 3)}
 
@@ -378,26 +414,18 @@ class EKF(Estimator):
     @property
     def P(self) -> np.ndarray:
         """Full state covariance (4, 4)."""
-        p00, p01, p02, p03, p11, p12, p13, p22, p23, p33 = self._p
-        return np.array(
-            [
-                [p00, p01, p02, p03],
-                [p01, p11, p12, p13],
-                [p02, p12, p22, p23],
-                [p03, p13, p23, p33],
-            ]
-        )
+        return np.array(self._p)[_FULL_FROM_UPPER]
 
     @property
     def cov(self) -> np.ndarray:
         return self.P[:3, :3]
 
     def _set_P(self, P: np.ndarray) -> None:
-        P = 0.5 * (P + P.T)
-        self._p = (
-            P[0, 0], P[0, 1], P[0, 2], P[0, 3], P[1, 1], P[1, 2], P[1, 3], P[2, 2], P[2, 3], P[3, 3]
-        )  # fmt: skip
-        self._p = tuple(float(v) for v in self._p)
+        # the upper triangle of (P + P^T) / 2: symmetric by construction
+        self._p = tuple((0.5 * (P + P.T)).ravel()[_UPPER].tolist())
+
+    def _theta_var(self) -> float:
+        return self._p[7]
 
     # --- motion ------------------------------------------------------------------------
     def on_odometry(self, t_s: float, d: dict):
@@ -547,10 +575,10 @@ class EKF(Estimator):
         (px, py, pth), H = beacon_model(self._x, self.beacon_mount)
         px, py, pth, H = self._beacon_errors(px, py, pth, H)
         if "var_x" in d:
-            R = np.diag([float(d["var_x"]), float(d["var_y"]), float(d["var_theta"])])
+            R = _diag3(float(d["var_x"]), float(d["var_y"]), float(d["var_theta"]))
         else:
             sxy, sth = p.beacon.std(px, py)
-            R = np.diag([sxy * sxy, sxy * sxy, sth * sth])
+            R = _diag3(sxy * sxy, sxy * sxy, sth * sth)
         zx, zy, dth = self._delayed_fix_shift(t_s, float(d["x"]), float(d["y"]), pth)
         r_th, ambiguous = self._heading_residual(float(d["theta"]), pth - dth, R[2, 2])
         if ambiguous or not p.use_beacon_heading:
@@ -615,7 +643,7 @@ class EKF(Estimator):
         if p.flip_half_turn:
             cands.append(z_th + math.pi)
         res = sorted((abs(_wrap(c - pred_th)), i, _wrap(c - pred_th)) for i, c in enumerate(cands))
-        s_th = math.sqrt(self.P[2, 2] + r_th)
+        s_th = math.sqrt(self._theta_var() + r_th)
         best, second = res[0], res[1]
         distinct = abs(_wrap(cands[best[1]] - cands[second[1]])) > 3.0 * math.sqrt(r_th)
         ambiguous = distinct and second[0] < 3.0 * s_th
@@ -653,7 +681,7 @@ class EKF(Estimator):
             return False  # on the landmark: its bearing is undefined
         (r, bearing), H = landmark_model(self._x, self.landmark_mount, lm)
         sr = max(p.landmark_range_std_m, p.landmark_range_rel * float(d["range"]))
-        R = np.diag([sr * sr, p.landmark_bearing_std_rad**2])
+        R = np.array([[sr * sr, 0.0], [0.0, p.landmark_bearing_std_rad**2]])
         innov = np.array([float(d["range"]) - r, _wrap(float(d["bearing"]) - bearing)])
         return self._update(t_s, "landmark_obs", innov, H, R)
 
@@ -662,7 +690,7 @@ class EKF(Estimator):
         P = self.P
         PHt = P @ H.T
         S = H @ PHt + R
-        Sinv = np.linalg.inv(S)
+        Sinv = _inv_small(S)
         nis = float(innov @ Sinv @ innov)
         dof = len(innov)
         ok = nis <= self._gates[dof]
@@ -673,7 +701,7 @@ class EKF(Estimator):
         dx = K @ innov
         x = self._x
         self._x = [x[0] + dx[0], x[1] + dx[1], _wrap(x[2] + dx[2]), x[3] + dx[3]]
-        IKH = np.eye(self.n_state) - K @ H
+        IKH = _EYE[self.n_state] - K @ H
         self._set_P(IKH @ P @ IKH.T + K @ R @ K.T)
         return True
 
@@ -757,6 +785,9 @@ class FilterpyEKF(EKF):
     @property
     def P(self) -> np.ndarray:
         return self.kf.P.copy()
+
+    def _theta_var(self) -> float:
+        return float(self.kf.P[2, 2])
 
     def _set_P(self, P: np.ndarray) -> None:
         n = self.n_state

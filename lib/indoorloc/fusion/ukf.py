@@ -89,6 +89,9 @@ class UKF(EKF):
     def P(self) -> np.ndarray:
         return self.kf.P.copy()
 
+    def _theta_var(self) -> float:
+        return float(self.kf.P[2, 2])
+
     def _set_P(self, P: np.ndarray) -> None:
         self.kf.P = 0.5 * (P + P.T)
 
