@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import itertools
+import json
 import math
 from dataclasses import replace
 
@@ -13,8 +14,11 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from indoorloc.experiments.northstar import (
+    _FREE,
     SIGN_FLIP_ONSET,
     THESIS,
+    _from_vector,
+    _to_vector,
     accuracy_curve,
     northstar_accuracy,
 )
@@ -255,18 +259,29 @@ def test_sign_flips_start_at_1p5_m(curve):
     assert flips[3] > 2 * flips[1]
 
 
-def test_experiment_prints_the_issue_shape():
-    out = northstar_accuracy(quick=True)
-    assert set(out) == {
-        "distance_m",
-        "position_error_m",
-        "heading_error_deg",
-        "sign_flip_rate",
-    }
-    assert set(out["position_error_m"]) == set(out["heading_error_deg"]) == {"mean", "p95"}
-    assert out["distance_m"][0] == 0.0 and out["distance_m"][-1] == 3.0
-    n = len(out["distance_m"])
-    assert all(len(v) == n for v in (out["sign_flip_rate"], *out["position_error_m"].values()))
+def test_cli_prints_the_issue_json_shape(cli):
+    code, out, _ = cli("run", "northstar-accuracy", "--json", "--quick")
+    assert code == 0
+    res = json.loads(out)
+    assert set(res) == {"distance_m", "position_error_m", "heading_error_deg", "sign_flip_rate"}
+    assert set(res["position_error_m"]) == set(res["heading_error_deg"]) == {"mean", "p95"}
+    assert res["distance_m"][0] == 0.0 and res["distance_m"][-1] == 3.0
+    n = len(res["distance_m"])
+    series = (
+        res["sign_flip_rate"],
+        *res["position_error_m"].values(),
+        *res["heading_error_deg"].values(),
+    )
+    assert all(len(v) == n and None not in v for v in series)
+    # the chapter's figure calls the same function
+    assert northstar_accuracy(quick=True) == res
+
+
+def test_fit_parameter_vector_round_trips():
+    v = _to_vector(DEFAULT)
+    back = _from_vector(NorthstarParams(), v)
+    for name in _FREE:
+        assert getattr(back, name) == pytest.approx(getattr(DEFAULT, name), rel=1e-12)
 
 
 def test_room_frequencies_follow_the_standard_table():
