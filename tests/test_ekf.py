@@ -288,3 +288,17 @@ def test_small_inverse_by_cofactors(n, seed, scale):
     S = scale * (A @ A.T + 0.1 * np.eye(n))
     cond = np.linalg.cond(S)
     assert np.abs(_inv_small(S) @ S - np.eye(n)).max() < 1e-12 * cond
+
+
+def test_cli_localize_reads_the_landmark_map(tmp_path, cli):
+    """``indoorloc localize`` with landmarks.csv in the log: the EKF uses the map."""
+    from indoorloc.logs import write_log
+
+    cfg = replace(STOPS, duration_s=20.0, beacon_period_s=0.0, landmark_period_s=0.2)
+    log = matched_log(np.random.default_rng(6), cfg)
+    d = write_log(log, tmp_path / "log")
+    code, _, err = cli("localize", d, "--method", "ekf", "--out", tmp_path / "est.csv")
+    assert code == 0, err
+    est = pd.read_csv(tmp_path / "est.csv")
+    err_m, _ = _errors(est, log.ground_truth)
+    assert np.sqrt(np.mean(err_m**2)) < 0.04  # without the map: 0.056 m on this log

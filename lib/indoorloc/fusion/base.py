@@ -145,6 +145,8 @@ def make(name: str, log: Log | None = None, **kwargs) -> Estimator:
     except KeyError:
         raise KeyError(f"no method {name!r}; known: {', '.join(method_names())}") from None
     robot = (log.robot if log is not None else None) or PIONEER_3DX
+    if log is not None and log.landmarks is not None and getattr(cls, "uses_landmark_map", False):
+        kwargs.setdefault("landmarks", log.landmarks)  # landmarks.csv: the map, not a stream
     est = cls(robot=robot, meta=(log.meta if log is not None else None), **kwargs)
     if log is not None:
         est.streams_available = frozenset(log.streams)

@@ -345,6 +345,8 @@ class EKF(Estimator):
     """
 
     n_state = 4
+    uses_landmark_map = True
+    """:func:`~indoorloc.fusion.base.make` passes a log's landmarks.csv as ``landmarks``."""
     stream_order = ("odometry", "wheels", "gyro", "beacon", "landmark_obs")
     """At one instant: the wheels close their interval before the gyro sample opens the next."""
 

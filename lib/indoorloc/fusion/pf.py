@@ -105,6 +105,7 @@ class ParticleFilter(Estimator):
     """
 
     stream_order = ("odometry", "wheels", "gyro", "beacon", "landmark_obs")
+    uses_landmark_map = True
 
     def __init__(self, robot=None, meta=None, params: PFParams | None = None, landmarks=None):
         super().__init__(robot, meta)
