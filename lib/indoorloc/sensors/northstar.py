@@ -39,8 +39,10 @@ missing values). Several projectors widen coverage: each defines its own room, a
 detector hands off to another room with hysteresis. An N-point window averages the
 last N frames of one room, as the thesis's Northstar software did (Fig. 34).
 
-The default parameters marked "fitted" come from :func:`indoorloc.experiments.northstar.fit`
-against the thesis's error figures (shared/notes/facts.md).
+The defaults marked "Fitted" are the result of
+:func:`indoorloc.experiments.northstar.fit` (32 installations, 250 evaluations, seed 0)
+started from an earlier 12-installation fit, against the thesis's error figures
+(shared/notes/facts.md); the chapter "Sensors" shows the residuals it left.
 """
 
 from __future__ import annotations
