@@ -245,7 +245,10 @@ def fit(
 
 @register("northstar-accuracy", "Northstar error and sign flips against distance (Sec. 4.7)")
 def northstar_accuracy(seed: int = 0, seeds: int = 1, quick: bool = False) -> dict:
-    """The model's error curve, 0-3 m from the origin, in the thesis's terms."""
+    """The model's error curve, 0-3 m from the origin, in the thesis's terms.
+
+    16 installations per seed (4 with ``quick``), starting from ``seed``.
+    """
     n_inst = (4 if quick else 16) * seeds
     curve = accuracy_curve(NorthstarParams(), n_installations=n_inst, seed=seed)
 
