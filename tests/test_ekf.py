@@ -302,3 +302,44 @@ def test_cli_localize_reads_the_landmark_map(tmp_path, cli):
     est = pd.read_csv(tmp_path / "est.csv")
     err_m, _ = _errors(est, log.ground_truth)
     assert np.sqrt(np.mean(err_m**2)) < 0.04  # without the map: 0.056 m on this log
+
+
+@settings(max_examples=10, deadline=None)
+@given(st.floats(-math.pi, math.pi), st.floats(-5, 5), st.floats(-5, 5))
+def test_estimate_turns_with_the_room(phi, tx, ty):
+    """Move the whole room (truth, fixes, landmarks, projector, flip axis) by a rigid
+    motion: the estimate moves with it and its covariance rotates, R P R^T."""
+    cfg = replace(STOPS, duration_s=8.0, landmark_period_s=0.2, flip_prob=0.5)
+    log = matched_log(np.random.default_rng(21), cfg)
+    c, s = math.cos(phi), math.sin(phi)
+
+    def move(xy):
+        x, y = np.asarray(xy[0]), np.asarray(xy[1])
+        return tx + c * x - s * y, ty + s * x + c * y
+
+    streams = dict(log.streams)
+    b = log.beacon.copy()
+    b["x"], b["y"] = move((b.x, b.y))
+    b["theta"] = np.angle(np.exp(1j * (b.theta + phi)))
+    lm = log.landmarks.copy()
+    lm["x"], lm["y"] = move((lm.x, lm.y))
+    gt = log.ground_truth.copy()
+    gt["x"], gt["y"] = move((gt.x, gt.y))
+    gt["theta"] = np.angle(np.exp(1j * (gt.theta + phi)))
+    moved = Log(log.meta, {**streams, "beacon": b, "landmarks": lm, "ground_truth": gt})
+    base = EKFParams()
+    turned = replace(
+        base,
+        flip_axis_rad=base.flip_axis_rad + phi,
+        beacon=replace(base.beacon, origin_xy_m=tuple(float(v) for v in move((0.0, 0.0)))),
+    )
+    a = localize(log, make("ekf", log))
+    est = make("ekf", moved, params=turned)
+    m = localize(moved, est)
+    ax, ay = move((a.x, a.y))
+    assert np.abs(m.x - ax).max() < 1e-7 and np.abs(m.y - ay).max() < 1e-7
+    assert np.abs(angle_diff(m.theta.to_numpy(), a.theta.to_numpy() + phi)).max() < 1e-7
+    R = np.array([[c, -s], [s, c]])
+    Pa = np.array([[a.cov_xx.iloc[-1], a.cov_xy.iloc[-1]], [a.cov_xy.iloc[-1], a.cov_yy.iloc[-1]]])
+    Pm = np.array([[m.cov_xx.iloc[-1], m.cov_xy.iloc[-1]], [m.cov_xy.iloc[-1], m.cov_yy.iloc[-1]]])
+    assert np.abs(Pm - R @ Pa @ R.T).max() < 1e-10
