@@ -19,12 +19,20 @@ State ``[x_m, y_m, theta_rad, gyro_bias_rad_s]``:
   present, else :class:`BeaconNoise` (noise grows with distance from the projector,
   Sec. 4.7). Northstar's heading-sign ambiguity (Sec. 4.7.2) is met by testing the
   reading's reflections and keeping the one nearest the prediction, or dropping the
-  heading when two are equally plausible;
-* **landmark** range and bearing from the sensor's mounting pose.
+  heading when two are equally plausible. A fix stamped ``latency_s`` after it was
+  taken (``[sensors.<beacon>.params]`` in meta.toml) is carried forward by the
+  dead-reckoned motion since, rather than applied to the wrong pose;
+* **landmark** range and bearing from the sensor's mounting pose, against the map
+  (``landmarks.csv``, passed as ``landmarks``).
 
 Every update is chi-square gated at the measurement's degrees of freedom, uses the
 Joseph form (filterpy's shape), keeps P symmetric, wraps angles in the state and in the
 innovation, and records its normalised innovation squared (NIS) in :attr:`EKF.nis_log`.
+After :attr:`EKFParams.reacquire_after` gated-out fixes in a row the filter is lost
+(kidnapped) and restarts from the fix. The log's ``[calibration]`` table (wheel scales,
+epsilon, gyro bias and scale) is applied to the inputs. An unknown mounting yaw is found
+by :func:`calibrate_mount_yaw` (a calibration step) or carried as a state by
+:class:`ColouredBeaconEKF`, which also models Northstar's slowly varying errors.
 
 The hot path (prediction, zero-rate update) is written in plain floats on the ten
 distinct entries of P: numpy's per-call overhead (~1 us) would cost more than the whole
