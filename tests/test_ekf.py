@@ -343,3 +343,20 @@ def test_estimate_turns_with_the_room(phi, tx, ty):
     Pa = np.array([[a.cov_xx.iloc[-1], a.cov_xy.iloc[-1]], [a.cov_xy.iloc[-1], a.cov_yy.iloc[-1]]])
     Pm = np.array([[m.cov_xx.iloc[-1], m.cov_xy.iloc[-1]], [m.cov_xy.iloc[-1], m.cov_yy.iloc[-1]]])
     assert np.abs(Pm - R @ Pa @ R.T).max() < 1e-10
+
+
+def test_reported_variances_are_used_when_present():
+    """A log whose fixes carry var_x/var_y/var_theta: the filter uses them as R. Here they
+    are the model's own values at the true position, so the estimate barely moves; made
+    100 times larger, the filter leans on dead reckoning and its covariance grows."""
+    cfg = replace(STOPS, write_variances=True)
+    log = matched_log(np.random.default_rng(8), cfg)
+    plain = Log(log.meta, {**log.streams, "beacon": log.beacon[["t", "x", "y", "theta"]]})
+    a, b = localize(log, "ekf"), localize(plain, "ekf")
+    # the model evaluated at the true rather than the predicted position: a few mm,
+    # small beside the filter's own position sd
+    assert np.abs(a.x - b.x).max() < 0.25 * np.sqrt(a.cov_xx).median()
+    big = log.beacon.copy()
+    big[["var_x", "var_y", "var_theta"]] *= 100.0
+    c = localize(Log(log.meta, {**log.streams, "beacon": big}), "ekf")
+    assert c.cov_xx.median() > 10 * a.cov_xx.median()
