@@ -1,9 +1,12 @@
 """Speed of the EKF: online API, the same equations through filterpy, and the batch mode.
 
 All three rates come from one run on the same messages (a matched-noise log with
-wheels and gyro at 50 Hz and Northstar at 10 Hz). A *step* is one message applied to
-one filter: ``process(msg)`` online, one filter's share of a lockstep message in the
-batch.
+wheels and gyro at 50 Hz and Northstar at 10 Hz, stops included). A *step* is one
+message applied to one filter: ``process(msg)`` online, one filter's share of a
+lockstep message in the batch. ``filterpy_ekf`` is :class:`~indoorloc.fusion.ekf.
+FilterpyEKF`: the same message handling with the matrix algebra done by
+``filterpy.kalman.ExtendedKalmanFilter``. Each rate is the best of a few repeats (the
+least disturbed by other processes on a shared machine).
 """
 
 from __future__ import annotations
@@ -40,12 +43,14 @@ def fusion_rates(quick: bool = False) -> dict:
     msgs = list(log.messages(STREAMS))
     repeats = 1 if quick else 3
     ekf = _online_rate(log, "ekf", msgs, repeats)
-    filterpy_ekf = _online_rate(log, "ekf_filterpy", msgs, 1)
-    n_runs = 200 if quick else 2000
+    filterpy_ekf = _online_rate(log, "ekf_filterpy", msgs, repeats)
+    n_runs = 200 if quick else 500
     logs = [log] * n_runs  # the schedule and arithmetic are what is timed
-    tic = time.perf_counter()
-    out = run_logs(logs, history=False)
-    batched = out["steps"] / (time.perf_counter() - tic)
+    batched = 0.0
+    for _ in range(repeats):
+        tic = time.perf_counter()
+        out = run_logs(logs, history=False)
+        batched = max(batched, out["steps"] / (time.perf_counter() - tic))
     return {
         "ekf_steps_per_s": ekf,
         "filterpy_ekf_steps_per_s": filterpy_ekf,

@@ -8,9 +8,10 @@ equals M separate :class:`~indoorloc.fusion.ekf.EKF` runs (tested to 1e-9).
 
 Covered: wheels (ticks or speeds) or odometry, gyro with the zero-rate update, beacon
 fixes (mount, ``var_*`` columns or :class:`~indoorloc.fusion.ekf.BeaconNoise`,
-heading-flip hypotheses, gating, Joseph form). Not covered: landmark observations and
-the lost-filter reset (their counts differ from run to run, so they do not share a
-schedule); :func:`run_logs` refuses logs with landmarks.
+heading-flip hypotheses, gating, Joseph form), the log's ``[calibration]``. Not
+covered: landmark observations and the lost-filter reset (their counts differ from run
+to run, so they do not share a schedule), and late-stamped fixes; :func:`run_logs`
+refuses such logs.
 """
 
 from __future__ import annotations
