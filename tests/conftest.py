@@ -2,11 +2,20 @@
 
 from __future__ import annotations
 
+import os
+
 import pytest
+from hypothesis import settings
 from log_fixtures import make_valid_log
 
 from indoorloc.cli.main import main
 from indoorloc.logs import write_log
+
+# Property-based tests explore the same cases on every run, so a build is repeatable;
+# HYPOTHESIS_PROFILE=explore searches fresh random cases when hunting for bugs.
+settings.register_profile("repeatable", derandomize=True, database=None, print_blob=True)
+settings.register_profile("explore", print_blob=True)
+settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "repeatable"))
 
 
 @pytest.fixture
