@@ -360,3 +360,16 @@ def test_reported_variances_are_used_when_present():
     big[["var_x", "var_y", "var_theta"]] *= 100.0
     c = localize(Log(log.meta, {**log.streams, "beacon": big}), "ekf")
     assert c.cov_xx.median() > 10 * a.cov_xx.median()
+
+
+def test_without_a_gyro_the_wheels_steer_and_the_bias_stays_unknown():
+    log = matched_log(np.random.default_rng(3), STOPS)
+    no_gyro = Log(log.meta, {k: v for k, v in log.streams.items() if k != "gyro"})
+    est = make("ekf", no_gyro)
+    out = localize(no_gyro, est)
+    err, _ = _errors(out, log.ground_truth)
+    assert np.sqrt(np.mean(err**2)) < 0.05
+    # the bias is not observed at all: its variance only grows by its random walk
+    p = est.params
+    grown = p.initial_bias_std_rad_s**2 + p.bias_rw_var_rad2_s3 * 60.0
+    assert est.P[3, 3] == pytest.approx(grown, rel=1e-6)
