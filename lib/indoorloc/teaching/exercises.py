@@ -128,3 +128,426 @@ def check_gyro_settle(func, rng: np.random.Generator, result: CheckResult) -> No
             f"{name}: stopped at t = {t_got:.2f} s with bias {math.degrees(b_got):.5f} deg/s; "
             f"expected t = {want[0]:.2f} s, {math.degrees(want[1]):.5f} deg/s{hint}"
         )
+
+
+def _nan_mismatch(got, want) -> tuple[int, int]:
+    """Counts of (number where NaN expected, NaN where a number expected)."""
+    got_nan, want_nan = np.isnan(got), np.isnan(want)
+    return int(np.sum(~got_nan & want_nan)), int(np.sum(got_nan & ~want_nan))
+
+
+def _revolution_speed(te, ce, t_eval, rad_per_count, n, newest_time=False):
+    """The intended estimator, and (``n`` or ``newest_time`` changed) known mistakes."""
+    m = np.searchsorted(te, t_eval, side="right") - 1
+    j = m - n
+    ok = (m >= 0) & (j >= 0)
+    out = np.full(np.shape(t_eval), np.nan)
+    end = np.asarray(t_eval, float)[ok] if newest_time else te[m[ok]]
+    out[ok] = (ce[m[ok]] - ce[j[ok]]) * rad_per_count / (end - te[j[ok]])
+    return out
+
+
+def _disc_edges(rng, lines, duration_s, w0, accel, clock_s=1e-6):
+    """Edges of a disc with fixed line errors turning at w0 + accel t (quantised stamps)."""
+    pitch = 2.0 * np.pi / lines
+    line_error = rng.normal(0.0, 0.05, lines)  # fraction of a pitch, repeats every turn
+    n = int((w0 * duration_s + 0.5 * accel * duration_s**2) / pitch)
+    k = np.arange(1, n)
+    theta = (k + line_error[k % lines]) * pitch
+    t = (
+        theta / w0
+        if accel == 0
+        else (-w0 + np.sqrt(w0**2 + 2 * accel * theta)) / accel  # theta = w0 t + a t^2 / 2
+    )
+    start = int(rng.integers(0, 10_000))
+    return np.round(t / clock_s) * clock_s, start + k, pitch
+
+
+@exercise(
+    "mt-revolution",
+    function="mt_revolution_speed",
+    chapter="speed_estimation",
+    label="ex-speed_estimation-3",
+    summary="speed over the last whole revolution of encoder edges (M/T, one turn)",
+)
+def check_mt_revolution(func, rng: np.random.Generator, result: CheckResult) -> None:
+    from ..estimators.speed import t_method_speed
+
+    cases = []
+    for _ in range(4):
+        lines = int(rng.choice([64, 128, 512]))
+        w0 = float(rng.uniform(50.0, 200.0))
+        accel = float(rng.choice([0.0, rng.uniform(-20.0, 50.0)]))
+        te, ce, pitch = _disc_edges(rng, lines, 0.5, w0, accel)
+        t_eval = np.sort(rng.uniform(0.0, 0.5, 200))
+        name = f"{lines} lines, {w0:.0f} rad/s, {accel:+.0f} rad/s^2"
+        cases.append((name, te, ce, t_eval, pitch, lines))
+    # one count per "revolution" is the T method: the library's estimator must agree
+    te, ce, pitch = _disc_edges(rng, 512, 0.2, 170.0, 0.0)
+    t_eval = np.arange(1, 200) * 1e-3
+    cases.append(("one count per revolution (the T method)", te, ce, t_eval, pitch, 1))
+    for name, te, ce, t_eval, pitch, n in cases:
+        if n == 1:
+            want = t_method_speed(te, ce, t_eval, pitch)
+        else:
+            want = _revolution_speed(te, ce, t_eval, pitch, n)
+        got = np.asarray(call_student(func, te, ce, t_eval, pitch, n, case=name), dtype=float)
+        result.cases += 1
+        if got.shape != want.shape:
+            result.problems.append(
+                f"{name}: returned shape {got.shape}, expected {want.shape} (one per t_eval)"
+            )
+            continue
+        extra, missing = _nan_mismatch(got, want)
+        if extra or missing:
+            result.problems.append(
+                f"{name}: {extra} value(s) where no whole revolution of edges exists yet "
+                f"(expected NaN), {missing} NaN where one does"
+                + (": return NaN, not 0, before the first revolution" if extra else "")
+            )
+            continue
+        ok = ~np.isnan(want)
+        rel = np.abs(got[ok] / want[ok] - 1.0)
+        if rel.size == 0 or rel.max() < 1e-9:
+            continue
+        mistakes = {
+            "the window spans counts_per_rev - 1 counts, not a whole revolution": (
+                _revolution_speed(te, ce, t_eval, pitch, n - 1) if n > 1 else want
+            ),
+            "the time runs to the evaluation time, not to the newest edge": (
+                _revolution_speed(te, ce, t_eval, pitch, n, newest_time=True)
+            ),
+        }
+        cause = None
+        for m, w in mistakes.items():
+            if (
+                np.array_equal(np.isnan(w), np.isnan(got))
+                and np.nanmax(np.abs(got[~np.isnan(w)] / w[~np.isnan(w)] - 1.0), initial=0.0) < 1e-9
+            ):
+                cause = m
+                break
+        hint = f": it looks like {cause}" if cause else ""
+        result.problems.append(f"{name}: speed off by up to {100 * rel.max():.3g} %{hint}")
+
+
+@exercise(
+    "northstar-rooms",
+    function="fixes_to_world",
+    chapter="sensors",
+    label="ex-sensors-3",
+    summary="Northstar fixes of several rooms into the world frame (compose with the room)",
+)
+def check_northstar_rooms(func, rng: np.random.Generator, result: CheckResult) -> None:
+    import pandas as pd
+
+    from ..geometry import compose
+    from ..sensors.northstar import Projector
+
+    def fixes_in(rooms, n):
+        return pd.DataFrame(
+            {
+                "t": np.arange(n) * 0.1,
+                "x": rng.uniform(-2.0, 2.0, n),
+                "y": rng.uniform(-2.0, 2.0, n),
+                "theta": rng.uniform(-np.pi, np.pi, n),
+                "room": rng.choice(rooms, n),
+            }
+        )
+
+    cases = {
+        "one projector at the world origin": (
+            [Projector(1, (0.0, 0.0, 0.0))],
+            fixes_in([1], 20),
+        ),
+        "the chapter's two rooms (3.5 m apart, turned by 90 deg)": (
+            [Projector(1, (0.0, 0.0, 0.0)), Projector(3, (3.5, 0.0, np.pi / 2))],
+            fixes_in([1, 3], 40),
+        ),
+    }
+    for i in range(3):
+        ids = [int(r) for r in rng.choice(np.arange(10), 3, replace=False)]
+        projs = [
+            Projector(r, (*rng.uniform(-5.0, 5.0, 2), float(rng.uniform(-np.pi, np.pi))))
+            for r in ids
+        ]
+        cases[f"random rooms {ids} ({i + 1})"] = (projs, fixes_in(ids, 50))
+    for name, (projs, fixes) in cases.items():
+        frames = {p.room_id: np.array(p.pose_xyt) for p in projs}
+        room_pose = np.array([frames[r] for r in fixes["room"]])
+        local = fixes[["x", "y", "theta"]].to_numpy()
+        want = compose(room_pose, local)
+        got = np.asarray(call_student(func, fixes.copy(), list(projs), case=name), dtype=float)
+        result.cases += 1
+        if got.shape != want.shape:
+            result.problems.append(
+                f"{name}: returned shape {got.shape}, expected {want.shape} (one pose per fix)"
+            )
+            continue
+        dpos, dth = _pose_error(got, want)
+        if dpos < 1e-9 and dth < 1e-9:
+            if np.any(got[:, 2] >= np.pi) or np.any(got[:, 2] < -np.pi):
+                result.problems.append(f"{name}: theta is right but not wrapped to [-pi, pi)")
+            continue
+        first = np.broadcast_to(frames[projs[0].room_id], room_pose.shape)
+        translated = local + room_pose * np.array([1.0, 1.0, 1.0])
+        mistakes = {
+            "the fix and the room are composed the wrong way round (fix first)": compose(
+                local, room_pose
+            ),
+            "the room frame's rotation is not applied to the fix's x, y (only added)": (translated),
+            "every fix uses the first projector, whatever its room": compose(first, local),
+            "the room's pose is subtracted (its inverse), not composed": compose(
+                np.column_stack(
+                    [
+                        -np.cos(room_pose[:, 2]) * room_pose[:, 0]
+                        - np.sin(room_pose[:, 2]) * room_pose[:, 1],
+                        np.sin(room_pose[:, 2]) * room_pose[:, 0]
+                        - np.cos(room_pose[:, 2]) * room_pose[:, 1],
+                        -room_pose[:, 2],
+                    ]
+                ),
+                local,
+            ),
+        }
+        cause = next((m for m, w in mistakes.items() if max(_pose_error(got, w)) < 1e-9), None)
+        hint = f": it looks like {cause}" if cause else ""
+        result.problems.append(
+            f"{name}: position off by up to {dpos:.3g} m, heading by {np.degrees(dth):.3g} deg"
+            + hint
+        )
+
+
+def _switch_variant(odo, gyro, threshold, hold, count_trigger=False, restart=True):
+    """Hold rule written out, and (flags set) two ways of getting it wrong."""
+    out = odo.copy()
+    left = 0
+    for k in range(odo.size):
+        have = not np.isnan(gyro[k])
+        if have and abs(gyro[k] - odo[k]) > threshold and (restart or left == 0):
+            out[k] = gyro[k]
+            left = hold - 1 if count_trigger else hold
+        elif left > 0:
+            left -= 1
+            if have:
+                out[k] = gyro[k]
+    return out
+
+
+@exercise(
+    "switching-hold",
+    function="hold_switch",
+    chapter="gyrodometry",
+    label="ex-gyrodometry-3",
+    summary="Borenstein and Feng's switching rule that keeps the gyro for a few more cycles",
+)
+def check_switching_hold(func, rng: np.random.Generator, result: CheckResult) -> None:
+    from types import SimpleNamespace
+
+    from ..fusion.gyrodometry import SWITCH_THRESHOLD_RAD_S, GyrodometrySwitching
+
+    thr = SWITCH_THRESHOLD_RAD_S
+    # a steady 0.1 rad/s turn; the gyro reads 0.01 rad/s more (under the threshold), so
+    # every cycle shows which of the two rates was used
+    odo = np.full(12, 0.1)
+    gyro = odo + 0.01
+    slip = np.zeros(12)
+    slip[[4, 5, 6]] = [0.02, 0.3, 0.02]  # a slip spread over three cycles
+    cases = {
+        "a slip over three cycles, hold 2": (odo, gyro - slip, 2),
+        "two triggers two cycles apart, hold 2 (the second restarts the hold)": (
+            odo,
+            gyro - np.where(np.isin(np.arange(12), [2, 4]), 0.3, 0.0),
+            2,
+        ),
+        "a cycle without a gyro sample inside the hold": (
+            odo,
+            np.where(np.arange(12) == 6, np.nan, gyro - slip),
+            3,
+        ),
+    }
+    for i in range(4):
+        n = int(rng.integers(50, 300))
+        odo = rng.normal(0.0, 0.3, n)
+        gyro = odo + rng.normal(0.0, 0.01, n)
+        bumps = rng.choice(n, max(1, n // 25), replace=False)
+        gyro[bumps] += rng.choice([-1, 1], bumps.size) * rng.uniform(0.05, 0.5, bumps.size)
+        gyro[rng.choice(n, n // 20, replace=False)] = np.nan
+        hold = int(rng.integers(0, 5))
+        cases[f"random drive {i + 1} ({n} cycles, hold {hold})"] = (odo, gyro, hold)
+    # hold 0 must be the library's rule: ask GyrodometrySwitching.rates itself, cycle by cycle
+    lib = GyrodometrySwitching(threshold_rad_s=thr)
+    lib.motion = SimpleNamespace(turn=lambda du_l, du_r: du_r - du_l, travel=lambda a, b: 0.0)
+    odo, gyro, _ = next(v for k, v in cases.items() if k.startswith("random drive 1"))
+    cases["hold 0 (GyrodometrySwitching's rule)"] = (odo, gyro, 0)
+    for name, (odo, gyro, hold) in cases.items():
+        if hold == 0:
+            want = np.array(
+                [
+                    lib.rates(0.0, 1.0, 0.0, o, None if np.isnan(g) else g)[1]
+                    for o, g in zip(odo, gyro, strict=True)
+                ]
+            )
+        else:
+            want = _switch_variant(odo, gyro, thr, hold)
+        got = np.asarray(call_student(func, odo.copy(), gyro.copy(), thr, hold, case=name))
+        result.cases += 1
+        if got.shape != want.shape:
+            result.problems.append(
+                f"{name}: returned shape {got.shape}, expected {want.shape} (one per cycle)"
+            )
+            continue
+        got = got.astype(float)
+        if np.any(np.isnan(got)):
+            result.problems.append(
+                f"{name}: NaN in the output: a cycle without a gyro sample must use odometry"
+            )
+            continue
+        wrong = np.flatnonzero(np.abs(got - want) > 1e-12)
+        if wrong.size == 0:
+            continue
+        mistakes = {
+            "the hold counts the triggering cycle as one of its hold_cycles": _switch_variant(
+                odo, gyro, thr, hold, count_trigger=True
+            ),
+            "a trigger during a hold does not start it again": _switch_variant(
+                odo, gyro, thr, hold, restart=False
+            ),
+            "there is no hold at all (hold_cycles ignored)": _switch_variant(odo, gyro, thr, 0),
+        }
+        cause = next((m for m, w in mistakes.items() if np.allclose(got, w, 0, 1e-12)), None)
+        hint = f": it looks like {cause}" if cause else ""
+        used_gyro = np.abs(want - odo) > 0
+        k = int(wrong[0])
+        result.problems.append(
+            f"{name}: {wrong.size} cycle(s) differ, first at cycle {k} where "
+            f"{'the gyro' if used_gyro[k] else 'odometry'} should be used{hint}"
+        )
+
+
+@exercise(
+    "adaptive-beacon",
+    function="adaptive_update",
+    chapter="northstar_fusion",
+    label="ex-northstar-fusion-3",
+    summary="method two's beacon update with the fix's reported variances and a chi-square gate",
+)
+def check_adaptive_beacon(func, rng: np.random.Generator, result: CheckResult) -> None:
+    import math
+
+    from ..fusion.methods import Method2, Method2Params
+
+    def library_update(pose, P, fix, mount, sigma):
+        """Method2.on_beacon itself, for a fix whose two variances are sigma^2."""
+        m2 = Method2(params=Method2Params(northstar_sigma_m=sigma, radius_m=1e9))
+        m2._pose, m2.P, m2.mount = np.array(pose, float), np.array(P, float), np.array(mount)
+        m2.home_xy_m = np.zeros(2)
+        m2.on_beacon(0.0, fix)
+        return m2._pose, m2.P
+
+    def update(pose, P, fix, mount, gate=9.21, mahalanobis="S", use_mount=True, r_power=1):
+        """The intended update, or (arguments changed) a known mistake."""
+        mx, my = (mount[0], mount[1]) if use_mount else (0.0, 0.0)
+        c, s = math.cos(pose[2]), math.sin(pose[2])
+        H = np.array([[1.0, 0.0, -s * mx - c * my], [0.0, 1.0, c * mx - s * my]])
+        R = np.diag(np.array([fix["var_x"], fix["var_y"]]) ** r_power)
+        S = H @ P @ H.T + R
+        lever = np.array([c * mx - s * my, s * mx + c * my])
+        r = np.array([fix["x"], fix["y"]]) - (pose[:2] + lever)
+        d2 = r @ np.linalg.solve(R if mahalanobis == "R" else S, r)
+        if mahalanobis == "sqrt":
+            d2 = math.sqrt(d2)
+        if d2 > gate:
+            return pose.copy(), P.copy(), False
+        K = np.linalg.solve(S, H @ P).T
+        new = pose + K @ r
+        new[2] = (new[2] + math.pi) % (2 * math.pi) - math.pi
+        A = np.eye(3) - K @ H
+        return new, A @ P @ A.T + K @ R @ K.T, True
+
+    def random_case(sigma_xy=None, outlier=False):
+        pose = np.array([*rng.uniform(-2, 2, 2), rng.uniform(-np.pi, np.pi)])
+        L = rng.normal(0.0, 1.0, (3, 3)) * np.array([0.05, 0.05, 0.05])
+        P = L @ L.T + np.diag([1e-4, 1e-4, 1e-4])
+        mount = (float(rng.uniform(-0.2, 0.2)), float(rng.uniform(-0.1, 0.1)), 0.0)
+        var = np.square(sigma_xy if sigma_xy else rng.uniform(0.02, 0.3, 2))
+        c, s = math.cos(pose[2]), math.sin(pose[2])
+        det = pose[:2] + np.array([c * mount[0] - s * mount[1], s * mount[0] + c * mount[1]])
+        spread = math.sqrt(var.max() + P[0, 0] + P[1, 1])
+        z = det + rng.normal(0.0, 1.0, 2) * spread * (4.0 if outlier else 0.7)
+        fix = {"x": float(z[0]), "y": float(z[1]), "var_x": var[0], "var_y": var[1]}
+        return pose, P, fix, mount
+
+    cases = []
+    for i in range(3):
+        sigma = float(rng.uniform(0.03, 0.2))
+        pose, P, fix, mount = random_case((sigma, sigma))
+        if update(pose, P, fix, mount)[2]:
+            case = (pose, P, fix, mount)
+            cases.append((f"equal variances, as method two ({i + 1})", case, sigma))
+    for i in range(5):
+        cases.append((f"reported variances ({i + 1})", random_case(), None))
+    for i in range(3):
+        cases.append((f"a fix far off ({i + 1})", random_case(outlier=True), None))
+    pose, P, fix, mount = random_case()
+    cases.append(("a fix 3 m off (rejected)", (pose, P, {**fix, "x": fix["x"] + 3.0}, mount), None))
+    pose, P, fix, mount = random_case()
+    pose[2] = math.pi - 1e-3
+    cases.append(("heading near +-180 deg", (pose, P, fix, mount), None))
+    for name, (pose, P, fix, mount), sigma in cases:
+        want = update(pose, P, fix, mount)
+        if sigma is not None:
+            want = (*library_update(pose, P, fix, mount, sigma), True)
+        got = call_student(func, pose.copy(), P.copy(), dict(fix), mount, 9.21, case=name)
+        result.cases += 1
+        try:
+            g_pose, g_P, g_ok = np.asarray(got[0], float), np.asarray(got[1], float), got[2]
+        except (TypeError, IndexError, ValueError):
+            result.problems.append(f"{name}: expected (pose, P, accepted), got {got!r:.80}")
+            continue
+        if bool(g_ok) != want[2]:
+            if g_ok:
+                hint = (
+                    ": compare the squared distance r^T S^-1 r (not its square root) with"
+                    " the gate, and leave the state alone when it is larger"
+                )
+            elif not update(pose, P, fix, mount, mahalanobis="R")[2]:
+                hint = ": it looks like the distance uses R alone, not S = H P H^T + R"
+            else:
+                hint = ""
+            result.problems.append(
+                f"{name}: the fix was {'accepted' if g_ok else 'rejected'}, expected "
+                f"{'accepted' if want[2] else 'rejected'}{hint}"
+            )
+            continue
+        if g_pose.shape != (3,) or g_P.shape != (3, 3):
+            result.problems.append(
+                f"{name}: pose {g_pose.shape} and P {g_P.shape}, expected (3,) and (3, 3)"
+            )
+            continue
+        dpos, dth = _pose_error(g_pose, want[0])
+        dP = float(np.abs(g_P - want[1]).max())
+        if dpos < 1e-9 and dth < 1e-9 and dP < 1e-12:
+            continue
+        if not want[2]:
+            result.problems.append(f"{name}: a rejected fix must leave the pose and P unchanged")
+            continue
+        mistakes = {
+            "the lever arm (the mount's x, y) is left out": update(
+                pose, P, fix, mount, use_mount=False
+            ),
+            "R holds the standard deviations, not the variances": update(
+                pose, P, fix, mount, r_power=0.5
+            ),
+            "R holds the squares of the variances": update(pose, P, fix, mount, r_power=2),
+        }
+        cause = next(
+            (m for m, w in mistakes.items() if w[2] and max(_pose_error(g_pose, w[0])) < 1e-9),
+            None,
+        )
+        if cause is None and dpos < 1e-9 and dth < 1e-9:
+            cause = "the covariance is not updated as (I - KH) P (I - KH)^T + K R K^T"
+        hint = f": it looks like {cause}" if cause else ""
+        result.problems.append(
+            f"{name}: position off by {dpos:.3g} m, heading by {np.degrees(dth):.3g} deg, "
+            f"P by {dP:.3g}{hint}"
+        )
