@@ -58,4 +58,6 @@ sphinx:
     nb_execution_raise_on_error: true
     nb_merge_streams: true
     bibtex_reference_style: author_year
+    # Exercises and figures numbered per chapter ("Exercise 3.2") so a course can cite them.
+    numfig_secnum_depth: 1
     suppress_warnings: ["mystnb.unknown_mime_type"]

@@ -2,6 +2,7 @@ format: jb-book
 root: notebooks/introduction
 parts:
   - caption: The thesis, rebuilt
+    numbered: true
     chapters:
       - file: notebooks/odometry
       - file: notebooks/sensors
@@ -12,6 +13,9 @@ parts:
       - file: notebooks/northstar_fusion
       - file: notebooks/consistent_filter
       - file: notebooks/navigation
+  - caption: Teaching
+    chapters:
+      - file: book/instructors_guide
   - caption: Appendices
     chapters:
       - file: book/log_format
