@@ -8,15 +8,18 @@ from __future__ import annotations
 import math
 import subprocess
 import sys
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
 import pytest
 
+from indoorloc.estimators.odometry import odometry_from_ticks
 from indoorloc.robot import PIONEER_3DX
 from indoorloc.simulation import RigConfig, thesis_lab
 from indoorloc.simulation.kinematic import KinematicLab
+from indoorloc.simulation.scenarios import Waypoint, get_scenario, run_scenario
 
 pytest.importorskip("pybullet")
 
@@ -69,6 +72,31 @@ def test_how_each_defect_fools_the_encoders(defects):
     # both: distance, not heading.
     for name in ("floor crack", "carpet"):
         assert abs(defects[name]["heading_error_deg"]) < 0.02, name
+
+
+def test_the_follower_crosses_the_wet_patch_with_stops_on_it():
+    """Experiment 2's way back over the patch, a stop every 25 cm: the wheels spin at
+    every start and stop (odometry counts more than the robot drove, unlike on a perfect
+    floor), yet the robot arrives on every mark."""
+    sc = replace(
+        get_scenario("exp2"),
+        start_pose=(2.5, 1.75, -math.pi / 2),
+        waypoints=tuple(Waypoint(2.5, y, dwell_s=1.0) for y in (1.5, 1.25, 1.0, 0.75)),
+        initial_dwell_s=0.5,
+    )
+    over = {}
+    for name, world in (("wet", thesis_lab()), ("flat", thesis_lab().flat())):
+        log = run_scenario(sc, engine="pybullet", rig=ENCODERS_ONLY, world=world,
+                           robot_true=PIONEER_3DX)  # fmt: skip
+        gt, w = log.ground_truth, log.wheels
+        for t, wp in zip(log.meta["source"]["arrivals_t_s"], sc.waypoints, strict=True):
+            at = gt[gt.t >= t + 0.5].iloc[0]
+            assert math.hypot(at.x - wp.x_m, at.y - wp.y_m) < 0.01, name
+        odo = odometry_from_ticks(w.ticks_left, w.ticks_right, log.robot, pose0=sc.start_pose)
+        truth = gt[["x", "y"]].to_numpy()
+        over[name] = np.hypot(*(odo[-1, :2] - odo[0, :2])) - np.hypot(*(truth[-1] - truth[0]))
+    assert abs(over["flat"]) < 0.002
+    assert over["wet"] > 0.01
 
 
 def test_wheels_roll_on_their_true_radius():

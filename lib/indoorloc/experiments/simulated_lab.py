@@ -59,8 +59,8 @@ def engine_agreement(start_pose=(0.5, 0.5, 0.3)) -> dict:
 DEFECT_DRIVES = {
     "cable cover under one wheel": ((0.6, 1.0, math.pi / 2), [(0.3, 0.3, 40), (0.0, 0.0, 10)]),
     "floor crack": ((1.5, 0.4, 0.0), [(0.3, 0.3, 40), (0.0, 0.0, 10)]),
-    "slippery patch, stop and go": ((1.4, 0.9, math.pi / 2), [(0.2, 0.2, 10), (0.0, 0.0, 10)] * 2),
-    "slippery patch, turn on the spot": ((1.4, 1.1, math.pi / 2), [(-0.1, 0.1, 30), (0, 0, 10)]),
+    "slippery patch, stop and go": ((2.5, 1.05, math.pi / 2), [(0.2, 0.2, 10), (0.0, 0.0, 10)] * 2),
+    "slippery patch, turn on the spot": ((2.5, 1.25, math.pi / 2), [(-0.1, 0.1, 30), (0, 0, 10)]),
     "carpet": ((0.0, 2.9, 0.0), [(0.3, 0.3, 40), (0.0, 0.0, 10)]),
 }
 """Short PyBullet drives over each floor defect of :func:`~..simulation.world.thesis_lab`:

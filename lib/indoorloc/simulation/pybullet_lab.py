@@ -30,7 +30,7 @@ import numpy as np
 
 from .engine import LabSimulator
 from .urdf import BodyGeometry, pioneer_urdf
-from .world import Box, LabWorld
+from .world import Box, FloorPatch, LabWorld
 
 __all__ = ["PyBulletLab", "quiet", "render_scene"]
 
@@ -109,17 +109,7 @@ class PyBulletLab(LabSimulator):
         self.body_ids["floor"] = floor
         self._grid(w)
         for patch in w.patches:
-            half = [
-                (patch.x_max_m - patch.x_min_m) / 2,
-                (patch.y_max_m - patch.y_min_m) / 2,
-                patch.thickness_m / 2,
-            ]
-            centre = [
-                (patch.x_max_m + patch.x_min_m) / 2,
-                (patch.y_max_m + patch.y_min_m) / 2,
-                patch.thickness_m / 2,
-            ]
-            body = self._static_box(half, centre, 0.0, patch.color_rgba)
+            body = self._slab(patch)
             dyn = {
                 "lateralFriction": patch.lateral_friction,
                 "rollingFriction": patch.rolling_friction,
@@ -152,6 +142,41 @@ class PyBulletLab(LabSimulator):
                 baseOrientation=p.getQuaternionFromEuler([0, 0, proj.yaw_rad]),
                 physicsClientId=cid,
             )
+
+    def _slab(self, patch: FloorPatch) -> int:
+        """A floor covering: a thin slab, its edges square or sloping down to the floor.
+
+        A square edge is a step the tyre must climb by friction *at the edge*, which a
+        wet patch does not give (a 1 mm step needs ~0.14): the robot would be trapped by
+        its lip. Such a patch gets ramps of ``edge_ramp_m`` instead.
+        """
+        p, cid = self._p, self._cid
+        x0, y0, x1, y1 = patch.x_min_m, patch.y_min_m, patch.x_max_m, patch.y_max_m
+        cx, cy = (x0 + x1) / 2, (y0 + y1) / 2
+        hx, hy, t = (x1 - x0) / 2, (y1 - y0) / 2, patch.thickness_m
+        if patch.edge_ramp_m <= 0:
+            return self._static_box([hx, hy, t / 2], [cx, cy, t / 2], 0.0, patch.color_rgba)
+        ramp = min(patch.edge_ramp_m, hx / 2, hy / 2)
+        corners = [(1, 1), (-1, 1), (-1, -1), (1, -1)]
+        vertices = [[sx * hx, sy * hy, 0.0] for sx, sy in corners] + [
+            [sx * (hx - ramp), sy * (hy - ramp), t] for sx, sy in corners
+        ]
+        col = p.createCollisionShape(p.GEOM_MESH, vertices=vertices, physicsClientId=cid)
+        vis = p.createVisualShape(
+            p.GEOM_BOX,
+            halfExtents=[hx - ramp / 2, hy - ramp / 2, t / 2],
+            visualFramePosition=[0, 0, t / 2],
+            rgbaColor=list(patch.color_rgba),
+            physicsClientId=cid,
+        )
+        body = p.createMultiBody(0, col, vis, basePosition=[cx, cy, 0.0], physicsClientId=cid)
+        # Bullet inflates a convex hull by its collision margin, which would put a lip of
+        # that height back at the foot of the ramp: sink the slab by the margin.
+        margin = p.getDynamicsInfo(body, -1, physicsClientId=cid)[11]
+        p.resetBasePositionAndOrientation(
+            body, [cx, cy, -margin], [0, 0, 0, 1], physicsClientId=cid
+        )
+        return body
 
     def _grid(self, w: LabWorld) -> None:
         p, cid = self._p, self._cid

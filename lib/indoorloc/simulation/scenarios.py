@@ -194,6 +194,10 @@ SCENARIOS: dict[str, Scenario] = {
 }
 
 
+REALIGN = (math.nan, math.nan)
+"""What :meth:`WaypointFollower._drive` returns to ask for a turn on the spot."""
+
+
 def get_scenario(name: str) -> Scenario:
     try:
         return SCENARIOS[name]
@@ -222,6 +226,8 @@ class WaypointFollower:
     arrive_tolerance_m: float = 0.002
     heading_gain_per_s: float = 2.5
     cross_track_gain_per_m: float = 4.0
+    realign_rad: float = math.radians(10.0)
+    """Bearing error to the point while driving beyond which the follower turns again."""
     arrivals: list = field(default_factory=list)
     """(t_s, waypoint index) of each arrival: when the robot stopped at a point."""
 
@@ -283,6 +289,9 @@ class WaypointFollower:
                 self._phase = "drive"
             if self._phase == "drive":
                 cmd = self._drive(pose, goal)
+                if cmd is REALIGN:
+                    self._phase = "turn"
+                    continue
                 if cmd is not None:
                     return cmd
                 self._phase = "final_turn" if wp.heading_rad is not None else "arrived"
@@ -319,11 +328,20 @@ class WaypointFollower:
             return None
         cross = float(u[0] * rel[1] - u[1] * rel[0])  # + when the goal line is to the left
         heading = math.atan2(u[1], u[0]) + math.atan(self.cross_track_gain_per_m * cross)
-        omega = self.heading_gain_per_s * angle_diff(heading, pose[2])
+        err = angle_diff(heading, pose[2])
+        bearing_err = angle_diff(math.atan2(rel[1], rel[0]), pose[2])
+        if abs(bearing_err) > self.realign_rad and along > 0.02:
+            # Knocked off course (a wheel slipped): face the point again on the spot, as
+            # the turn phase does. Steering by slowing one wheel needs traction on both.
+            return REALIGN
         # Brake so the ramp (max_accel) stops the robot on the point, not beyond it.
         a = self.robot_nominal.max_accel_m_s2
         v = min(self.scenario.speed_m_s, math.sqrt(2.0 * 0.5 * a * along), 0.02 + 2.0 * along)
-        return self._wheels(max(v, 0.005), omega)
+        v = max(v, 0.005)
+        # Never stop or reverse the inner wheel while driving: both wheels keep pushing.
+        omega_max = 0.8 * v / (self.robot_nominal.wheelbase_m / 2.0)
+        omega = float(np.clip(self.heading_gain_per_s * err, -omega_max, omega_max))
+        return self._wheels(v, omega)
 
 
 def run_scenario(

@@ -106,6 +106,9 @@ class FloorPatch:
     rolling_friction: float = 0.0
     contact_stiffness_n_m: float | None = None
     contact_damping_n_s_m: float | None = None
+    edge_ramp_m: float = 0.0
+    """Run of a ramp from the floor up to the covering (0: a square edge, a step).
+    A film of water has no lip; a carpet's edge is a step the tyres climb."""
     color_rgba: tuple[float, float, float, float] = (0.6, 0.6, 0.6, 1.0)
     name: str = "patch"
 
@@ -194,10 +197,11 @@ class LabWorld:
         return x0 + margin_m <= x_m <= x1 - margin_m and y0 + margin_m <= y_m <= y1 - margin_m
 
 
-SLIPPERY_FRICTION = 0.02
-"""A wet, polished patch: less traction than the 0.3 m/s^2 ramp needs (0.031 g), so the
-wheels spin whenever the robot speeds up, brakes or turns on it (Coulomb friction has
-no creep: at constant speed a wheel does not slip however smooth the floor)."""
+SLIPPERY_FRICTION = 0.03
+"""A wet, polished patch: a drive wheel carries ~40 N of the robot's 88 N, so speeding
+up at the 0.3 m/s^2 ramp needs a friction of ~0.035 there: the wheels spin whenever the
+robot speeds up, brakes or turns on the patch (Coulomb friction has no creep: at
+constant speed a wheel does not slip however smooth the floor)."""
 CARPET_ROLLING_FRICTION_M = 0.004
 CARPET_STIFFNESS_N_M = 4.0e4
 """About 1 mm of sink under a 45 N wheel load (pile carpet)."""
@@ -207,9 +211,11 @@ def thesis_lab() -> LabWorld:
     """The thesis's laboratory with every non-systematic error source of Sec. 2.1.2.1.
 
     Placed so that each experiment path meets some of them: a cable cover across the
-    y axis, a slab crack across the x axis and the diagonal, a slippery patch on the
-    diagonal, carpet at the far end of the experiment-2 area; one obstacle (a bin)
-    in a corner for the sonars.
+    y axis, a slab crack across the x axis and the diagonal, carpet at the far end of
+    the experiment-2 area and a slippery patch on its way back, as wide as the robot's
+    track so both wheels meet it together (one wheel on ice and one on the floor
+    traps a robot that steers by its wheel speeds); one obstacle (a bin) in a corner
+    for the sonars.
     """
     return LabWorld(
         bumps=(
@@ -218,12 +224,13 @@ def thesis_lab() -> LabWorld:
         ),
         patches=(
             FloorPatch(
-                1.1,
-                0.8,
-                1.7,
-                1.4,
+                2.2,
+                1.0,
+                2.8,
+                1.5,
                 thickness_m=0.001,
                 lateral_friction=SLIPPERY_FRICTION,
+                edge_ramp_m=0.10,
                 color_rgba=(0.55, 0.75, 0.95, 1.0),
                 name="slippery",
             ),
