@@ -404,3 +404,5 @@ def test_cli_simulate_reports_bad_input(cli, tmp_path):
     assert code == 2 and "no scenario 'nope'" in err and "Traceback" not in err
     code, out, err = cli("simulate", "--list")
     assert code == 0 and "exp2" in out
+    code, out, err = cli("simulate", "--scenario", "demo")
+    assert code == 2 and "--out" in err

@@ -176,3 +176,16 @@ def test_cli_pybullet_log_is_repeatable_and_matches_the_committed_sample(cli, tm
     a = pd.read_csv(sample / "ground_truth.csv").to_numpy(float)
     b = pd.read_csv(tmp_path / "one" / "ground_truth.csv").to_numpy(float)
     assert np.allclose(a, b, rtol=0, atol=1e-6)
+
+
+def test_a_follower_that_cannot_finish_says_where_it_stopped(monkeypatch, cli, tmp_path):
+    """A robot boxed in by an obstacle on its path: a message, exit 1, no traceback."""
+    from indoorloc.simulation import scenarios
+    from indoorloc.simulation.world import Box
+
+    sc = replace(get_scenario("demo"), world=lambda: replace(
+        thesis_lab(), obstacles=(Box(0.0, 1.0, (1.0, 0.2, 0.5), name="wall"),)))  # fmt: skip
+    monkeypatch.setitem(scenarios.SCENARIOS, "demo", sc)
+    code, _, err = cli("simulate", "--scenario", "demo", "--engine", "pybullet",
+                       "--out", tmp_path / "x")  # fmt: skip
+    assert code == 1 and "stuck at waypoint 0" in err and "Traceback" not in err

@@ -5,6 +5,8 @@ The same scenario, seed and engine always write byte-identical files.
 
 from __future__ import annotations
 
+import sys
+
 from ..logs import write_log
 from ..simulation import ENGINES
 from ..simulation.scenarios import SCENARIOS, run_scenario
@@ -27,7 +29,11 @@ def handle(args) -> int:
         return 0
     if not args.scenario or not args.out:
         raise ValueError("give --scenario NAME and --out DIR (or --list)")
-    log = run_scenario(args.scenario, seed=args.seed, engine=args.engine)
+    try:
+        log = run_scenario(args.scenario, seed=args.seed, engine=args.engine)
+    except RuntimeError as exc:  # the follower did not finish: say where, no traceback
+        print(f"indoorloc simulate: {exc}", file=sys.stderr)
+        return 1
     path = write_log(log, args.out)
     rows = ", ".join(f"{name} {len(frame)}" for name, frame in log.streams.items())
     t_end = float(log.ground_truth["t"].iloc[-1])
