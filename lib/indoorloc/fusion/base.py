@@ -94,10 +94,10 @@ class Estimator(ABC):
         if self.t_s is not None and msg.t_s < self.t_s - LATE_TOLERANCE_S:
             self.late.append(msg)
             return False
-        handler: Callable | None = getattr(self, f"on_{msg.stream}", None)
+        handler = self._handler(msg.stream)
         if handler is None:
             return False
-        if not all(_finite(v) for v in msg.data.values()):
+        if not _all_finite(msg.data.values()):
             self.rejected.append(msg)
             warnings.warn(
                 f"{self.name}: rejected non-finite {msg.stream} message at t={msg.t_s!r}",
@@ -108,6 +108,24 @@ class Estimator(ABC):
         used = handler(msg.t_s, msg.data)
         self.t_s = msg.t_s if self.t_s is None else max(self.t_s, msg.t_s)
         return used is not False
+
+    def _handler(self, stream: str) -> Callable | None:
+        # The hot path: look each stream's handler up once, not per message.
+        cache = self.__dict__.setdefault("_handlers", {})
+        if stream not in cache:
+            cache[stream] = getattr(self, f"on_{stream}", None)
+        return cache[stream]
+
+
+def _all_finite(values) -> bool:
+    # One sum is finite exactly when every term is (barring overflow, which falls back to
+    # the per-value test); non-numeric extra columns also take the per-value path.
+    try:
+        if math.isfinite(sum(values)):
+            return True
+    except TypeError:
+        pass
+    return all(_finite(v) for v in values)
 
 
 def _finite(v) -> bool:
