@@ -171,7 +171,9 @@ def test_cli_pybullet_log_is_repeatable_and_matches_the_committed_sample(cli, tm
     for name in runs[0]:
         if name.endswith(".csv"):
             a, b = pd.read_csv(sample / name), pd.read_csv(tmp_path / "one" / name)
-            assert list(a.columns) == list(b.columns) and a.shape == b.shape, name
+            assert list(a.columns) == list(b.columns), name
+            if name != "beacon.csv":  # how many frames give a fix is the detector's call
+                assert a.shape == b.shape and np.array_equal(a.t, b.t), name
     # other CPUs and builds may round differently: a micrometre
     a = pd.read_csv(sample / "ground_truth.csv").to_numpy(float)
     b = pd.read_csv(tmp_path / "one" / "ground_truth.csv").to_numpy(float)
