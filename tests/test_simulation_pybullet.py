@@ -172,7 +172,7 @@ def test_cli_pybullet_log_is_repeatable_and_matches_the_committed_sample(cli, tm
         if name.endswith(".csv"):
             a, b = pd.read_csv(sample / name), pd.read_csv(tmp_path / "one" / name)
             assert list(a.columns) == list(b.columns), name
-            if name != "beacon.csv":  # how many frames give a fix is the detector's call
+            if name in ("wheels.csv", "odometry.csv", "ground_truth.csv"):  # the rig's rates
                 assert a.shape == b.shape and np.array_equal(a.t, b.t), name
     # other CPUs and builds may round differently: a micrometre
     a = pd.read_csv(sample / "ground_truth.csv").to_numpy(float)
