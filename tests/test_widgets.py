@@ -99,7 +99,14 @@ def test_controller_paths_reach_the_goal_and_report_the_damping():
     for run in res["runs"]:
         assert run.final_distance_m < 5e-3
         assert abs(run.final_heading_error_rad) < math.radians(1.0)
-    assert res["time_s"] == pytest.approx(max(r.t_s[-1] for r in res["runs"]))
+    assert res["converged"] and res["time_s"] == pytest.approx(max(r.t_s[-1] for r in res["runs"]))
+
+
+def test_a_slow_controller_is_reported_as_not_settled():
+    res = widgets.controller_paths(0.6, 1.8, 0.25, t_max_s=30.0)
+    # zeta = 3: the slow root of s^2 + k2 s + k1^2 k3 is -0.05 /s, so V needs minutes
+    assert not res["converged"]
+    assert "> 30 s" in widgets.plot_controller_gains(0.6, 1.8, 0.25).axes[0].get_title()
 
 
 def test_controller_figure_draws_one_path_per_start():

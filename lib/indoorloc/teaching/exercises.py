@@ -240,7 +240,7 @@ def check_mt_revolution(func, rng: np.random.Generator, result: CheckResult) -> 
 def check_northstar_rooms(func, rng: np.random.Generator, result: CheckResult) -> None:
     import pandas as pd
 
-    from ..geometry import compose
+    from ..geometry import compose, inverse
     from ..sensors.northstar import Projector
 
     def fixes_in(rooms, n):
@@ -289,24 +289,16 @@ def check_northstar_rooms(func, rng: np.random.Generator, result: CheckResult) -
                 result.problems.append(f"{name}: theta is right but not wrapped to [-pi, pi)")
             continue
         first = np.broadcast_to(frames[projs[0].room_id], room_pose.shape)
-        translated = local + room_pose * np.array([1.0, 1.0, 1.0])
         mistakes = {
             "the fix and the room are composed the wrong way round (fix first)": compose(
                 local, room_pose
             ),
-            "the room frame's rotation is not applied to the fix's x, y (only added)": (translated),
+            "the room frame's rotation is not applied to the fix's x, y (only added)": (
+                local + room_pose
+            ),
             "every fix uses the first projector, whatever its room": compose(first, local),
-            "the room's pose is subtracted (its inverse), not composed": compose(
-                np.column_stack(
-                    [
-                        -np.cos(room_pose[:, 2]) * room_pose[:, 0]
-                        - np.sin(room_pose[:, 2]) * room_pose[:, 1],
-                        np.sin(room_pose[:, 2]) * room_pose[:, 0]
-                        - np.cos(room_pose[:, 2]) * room_pose[:, 1],
-                        -room_pose[:, 2],
-                    ]
-                ),
-                local,
+            "the room's pose is inverted (world in the room), not composed": compose(
+                inverse(room_pose), local
             ),
         }
         cause = next((m for m, w in mistakes.items() if max(_pose_error(got, w)) < 1e-9), None)
@@ -550,4 +542,241 @@ def check_adaptive_beacon(func, rng: np.random.Generator, result: CheckResult) -
         result.problems.append(
             f"{name}: position off by {dpos:.3g} m, heading by {np.degrees(dth):.3g} deg, "
             f"P by {dP:.3g}{hint}"
+        )
+
+
+@exercise(
+    "landmark-offset",
+    function="offset_landmark_model",
+    chapter="consistent_filter",
+    label="ex-consistent_filter-3",
+    summary="range, bearing and Jacobian to a landmark with two offset states",
+)
+def check_landmark_offset(func, rng: np.random.Generator, result: CheckResult) -> None:
+    from ..fusion.ekf import landmark_model
+
+    def model(x, mount, lm, off, sign=1.0, off_cols=-1.0):
+        """The library's model at the shifted landmark, offset columns = -position columns;
+        ``sign`` and ``off_cols`` changed give two known mistakes."""
+        (r, b), H4 = landmark_model(x[:4], mount, np.asarray(lm) + sign * np.asarray(off))
+        return (r, b), np.hstack([H4, off_cols * H4[:, :2]])
+
+    cases = []
+    for i in range(8):
+        x = np.array([*rng.uniform(-3, 3, 2), rng.uniform(-np.pi, np.pi), 0.0, 0.0, 0.0])
+        x[3] = rng.normal(0.0, 0.005)
+        x[4:6] = rng.normal(0.0, 0.2, 2)
+        mount = (float(rng.uniform(-0.2, 0.2)), float(rng.uniform(-0.1, 0.1)), 0.0)
+        if i >= 4:
+            mount = (*mount[:2], float(rng.uniform(-np.pi, np.pi)))
+        bearing = rng.uniform(-np.pi, np.pi)
+        lm = x[:2] + rng.uniform(0.5, 4.0) * np.array([np.cos(bearing), np.sin(bearing)])
+        kind = "turned" if i >= 4 else "forward"
+        cases.append((f"random pose, {kind} mount ({i + 1})", x, mount, tuple(lm)))
+    x = np.array([0.0, 0.0, np.pi - 0.01, 0.0, 0.0, 0.05])
+    cases.append(("landmark behind, bearing near +-180 deg", x, (0.0, 0.0, 0.0), (2.0, -0.03)))
+    x = np.array([1.0, 1.0, 0.3, 0.0, 0.0, 0.0])
+    cases.append(("zero offset: the plain EKF's model", x, (0.1, 0.0, 0.0), (3.0, 2.0)))
+    for name, x, mount, lm in cases:
+        off = (float(x[4]), float(x[5]))
+        (r, b), H = model(x, mount, lm, off)
+        got = call_student(func, x.copy(), mount, lm, off, case=name)
+        result.cases += 1
+        try:
+            (g_r, g_b), g_H = got
+            g_r, g_b, g_H = float(g_r), float(g_b), np.asarray(g_H, dtype=float)
+        except (TypeError, ValueError):
+            result.problems.append(f"{name}: expected ((range, bearing), H), got {got!r:.80}")
+            continue
+        if g_H.shape != (2, 6):
+            result.problems.append(
+                f"{name}: H has shape {g_H.shape}, expected (2, 6): range and bearing against"
+                " x, y, theta, bias and the two offsets"
+            )
+            continue
+        db = abs(float(angle_diff(g_b, b)))
+        dH = float(np.abs(g_H - H).max())
+        if abs(g_r - r) < 1e-9 and db < 1e-9 and dH < 1e-9:
+            if not -np.pi <= g_b < np.pi:
+                result.problems.append(f"{name}: the bearing is right but not wrapped to [-pi, pi)")
+            continue
+        if abs(g_r - r) > 1e-9 or db > 1e-9:
+            (wr, wb), _ = model(x, mount, lm, off, sign=-1.0)
+            hint = ""
+            if abs(g_r - wr) < 1e-9 and abs(float(angle_diff(g_b, wb))) < 1e-9:
+                hint = ": it looks like the offset is subtracted from the landmark, not added"
+            result.problems.append(
+                f"{name}: range off by {abs(g_r - r):.3g} m, bearing by {np.degrees(db):.3g} deg"
+                + hint
+            )
+            continue
+        cols = [k for k in range(6) if np.abs(g_H[:, k] - H[:, k]).max() > 1e-9]
+        hint = ""
+        if cols == [4, 5] and np.allclose(g_H, model(x, mount, lm, off, off_cols=1.0)[1]):
+            hint = (
+                ": the offset columns have the sign of the position columns; moving the"
+                " landmark is the opposite of moving the robot"
+            )
+        elif cols == [4, 5] and np.allclose(g_H[:, 4:], 0.0):
+            hint = ": the offset columns are zero, so the filter can never learn the offset"
+        result.problems.append(
+            f"{name}: H differs by up to {dH:.3g} in column(s) "
+            f"{', '.join(['x', 'y', 'theta', 'bias', 'dx', 'dy'][k] for k in cols)}{hint}"
+        )
+
+
+@exercise(
+    "thesis-offsets",
+    function="thesis_polar_errors",
+    chapter="navigation",
+    label="ex-navigation-3",
+    summary="the controller's rho, gamma, delta with the thesis code's fixed offsets",
+)
+def check_thesis_offsets(func, rng: np.random.Generator, result: CheckResult) -> None:
+    from ..navigation.controller import polar_errors
+
+    def errors(pose, goal, robot=(0.065, 0.065), dest_y=-0.025, rotate=False):
+        """The library's polar_errors at the offset points, or (changed) a known mistake."""
+        off = np.array(robot)
+        if rotate:
+            c, s = np.cos(pose[2]), np.sin(pose[2])
+            off = np.array([c * off[0] - s * off[1], s * off[0] + c * off[1]])
+        return np.array(
+            polar_errors(
+                (pose[0] + off[0], pose[1] + off[1], pose[2]),
+                (goal[0], goal[1] + dest_y, goal[2]),
+            )
+        )
+
+    cases = {
+        "robot at the origin facing +x, goal 1 m ahead": ((0.0, 0.0, 0.0), (1.0, 0.0, 0.0)),
+        "robot facing +y, goal to its left": ((0.0, 0.0, np.pi / 2), (-1.0, 0.5, np.pi)),
+        "goal behind the robot": ((0.5, 0.2, 0.3), (-1.0, -0.4, -2.0)),
+    }
+    for i in range(6):
+        pose = (*rng.uniform(-2.0, 2.0, 2), float(rng.uniform(-np.pi, np.pi)))
+        goal = (*rng.uniform(-2.0, 2.0, 2), float(rng.uniform(-np.pi, np.pi)))
+        cases[f"random pose and goal ({i + 1})"] = (pose, goal)
+    for name, (pose, goal) in cases.items():
+        want = errors(pose, goal)
+        got = np.asarray(call_student(func, pose, goal, case=name), dtype=float)
+        result.cases += 1
+        if got.shape != (3,):
+            result.problems.append(
+                f"{name}: returned shape {got.shape}, expected (rho, gamma, delta)"
+            )
+            continue
+        d_rho = abs(got[0] - want[0])
+        d_ang = np.abs(angle_diff(got[1:], want[1:])).max()
+        if d_rho < 1e-9 and d_ang < 1e-9:
+            continue
+        mistakes = {
+            "the offsets are in millimetres (65, 25), not metres": errors(
+                pose, goal, (65.0, 65.0), -25.0
+            ),
+            "the offsets are rotated with the heading; the thesis adds them in the room frame": (
+                errors(pose, goal, rotate=True)
+            ),
+            "the destination's y is raised by 25 mm, not lowered": errors(pose, goal, dest_y=0.025),
+            "the offsets are left out": errors(pose, goal, (0.0, 0.0), 0.0),
+            "the offsets are subtracted from the robot's position, not added": errors(
+                pose, goal, (-0.065, -0.065)
+            ),
+        }
+        cause = next(
+            (
+                m
+                for m, w in mistakes.items()
+                if abs(got[0] - w[0]) < 1e-9 and np.abs(angle_diff(got[1:], w[1:])).max() < 1e-9
+            ),
+            None,
+        )
+        hint = f": it looks like {cause}" if cause else ""
+        if not cause and d_rho > 1.0:
+            hint = ": an error of metres: are some offsets in millimetres?"
+        result.problems.append(
+            f"{name}: rho off by {d_rho:.3g} m, angles by up to {np.degrees(d_ang):.3g} deg{hint}"
+        )
+
+
+def _slip_variant(cmd, patch, dv_max, brake=True, track_command=False):
+    """The slip rule written out, and (flags changed) two ways of getting it wrong."""
+    out = np.empty_like(cmd)
+    v = cmd[0]
+    for k in range(cmd.size):
+        if not patch[k]:
+            v = cmd[k]
+        elif track_command:
+            v = v + np.clip(cmd[k] - cmd[k - 1] if k else 0.0, -dv_max, dv_max)
+        else:
+            v = v + np.clip(cmd[k] - v, -dv_max if brake else -np.inf, dv_max)
+        out[k] = v
+    return out
+
+
+@exercise(
+    "twin-slip",
+    function="slipping_ground_speed",
+    chapter="simulated_lab",
+    label="ex-simulated_lab-3",
+    summary="a wheel's ground speed on a slippery patch: friction limits its change to mu g dt",
+)
+def check_twin_slip(func, rng: np.random.Generator, result: CheckResult) -> None:
+    from ..simulation.world import SLIPPERY_FRICTION
+
+    g = 9.81
+    dt = 0.01
+
+    def ramp(n_up, top, n_hold, n_down):
+        return np.concatenate(
+            [np.linspace(0, top, n_up), np.full(n_hold, top), np.linspace(top, 0, n_down)]
+        )
+
+    stop_go = ramp(30, 0.3, 20, 30)  # 0.3 m/s^2 up and down: more than mu g on the patch
+    cases = {
+        "stop and go, all on the patch": (stop_go, np.ones(stop_go.size, bool), SLIPPERY_FRICTION),
+        "stop and go, off the patch (no slip)": (stop_go, np.zeros(stop_go.size, bool), 0.035),
+        "leaving the patch mid-ramp": (stop_go, np.arange(stop_go.size) < 15, SLIPPERY_FRICTION),
+        "braking on the patch": (ramp(1, 0.3, 10, 20)[1:], np.ones(30, bool), SLIPPERY_FRICTION),
+    }
+    for i in range(4):
+        n = int(rng.integers(100, 400))
+        cmd = np.clip(np.cumsum(rng.normal(0.0, 0.01, n)), -0.5, 0.5)
+        start = int(rng.integers(0, n // 2))
+        patch = (np.arange(n) >= start) & (np.arange(n) < start + int(rng.integers(20, n // 2)))
+        mu = float(rng.uniform(0.02, 0.2))
+        cases[f"random drive {i + 1} (mu = {mu:.3f})"] = (cmd, patch, mu)
+    for name, (cmd, patch, mu) in cases.items():
+        want = _slip_variant(cmd, patch, mu * g * dt)
+        got = np.asarray(call_student(func, cmd.copy(), patch.copy(), mu, dt, g, case=name))
+        result.cases += 1
+        if got.shape != want.shape:
+            result.problems.append(
+                f"{name}: returned shape {got.shape}, expected {want.shape} (one per step)"
+            )
+            continue
+        got = got.astype(float)
+        err = np.abs(got - want)
+        if err.max() < 1e-12:
+            continue
+        mistakes = {
+            "only speeding up is limited, braking is not": _slip_variant(
+                cmd, patch, mu * g * dt, brake=False
+            ),
+            "the change per step is limited to mu g, not mu g dt": _slip_variant(
+                cmd, patch, mu * g
+            ),
+            "the ground speed follows the command's changes, not the gap to the command": (
+                _slip_variant(cmd, patch, mu * g * dt, track_command=True)
+            ),
+            "the wheel slips off the patch too": _slip_variant(
+                cmd, np.ones_like(patch), mu * g * dt
+            ),
+        }
+        cause = next((m for m, w in mistakes.items() if np.abs(got - w).max() < 1e-12), None)
+        hint = f": it looks like {cause}" if cause else ""
+        k = int(np.argmax(err > 1e-12))
+        result.problems.append(
+            f"{name}: ground speed off by up to {err.max():.3g} m/s, first at step {k} "
+            f"({'on' if patch[k] else 'off'} the patch){hint}"
         )

@@ -246,7 +246,8 @@ def controller_paths(k1=1.8, k2=1.8, k3=0.25, starts=CONTROLLER_STARTS, t_max_s=
     """Unsaturated closed-loop runs (Eq. 25-26) from ``starts`` to the origin facing +x.
 
     Returns the trajectories, the damping ratio of the angles near the goal,
-    ``k2 / (2 k1 sqrt(k3))``, and the longest time to converge.
+    ``k2 / (2 k1 sqrt(k3))``, the longest time to converge (V below 1e-5, the stopping
+    rule of :func:`simulate_continuous`) and whether every run got there by ``t_max_s``.
     """
     params = ControllerParams(k1=k1, k2=k2, k3=k3)
     runs = [simulate_continuous(s, (0.0, 0.0, 0.0), params, t_max_s=t_max_s) for s in starts]
@@ -254,6 +255,7 @@ def controller_paths(k1=1.8, k2=1.8, k3=0.25, starts=CONTROLLER_STARTS, t_max_s=
         "runs": runs,
         "damping_ratio": k2 / (2.0 * k1 * math.sqrt(k3)),
         "time_s": max(float(r.t_s[-1]) for r in runs),
+        "converged": all(float(r.t_s[-1]) < t_max_s for r in runs),
     }
 
 
@@ -276,7 +278,7 @@ def plot_controller_gains(k1=1.8, k2=1.8, k3=0.25, ax=None):
         ylabel="y (m)",
         title=(
             f"k1 = {k1:g}, k2 = {k2:g}, k3 = {k3:g}: zeta = {res['damping_ratio']:.2f}, "
-            f"{res['time_s']:.1f} s"
+            + (f"{res['time_s']:.1f} s" if res["converged"] else f"> {res['time_s']:.0f} s")
         ),
     )
     ax.title.set_fontsize(9)
