@@ -6,7 +6,6 @@ import math
 import xml.etree.ElementTree as ET
 
 import numpy as np
-import pandas as pd
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
@@ -244,10 +243,10 @@ def test_log_is_valid_and_carries_truth_nominal_and_mounts(tmp_path):
 class EchoNorthstar:
     """Stand-in detector: reports exactly the pose it is given, 0.1 s late."""
 
-    def measure(self, t_s, detector_pose_xyt):
+    def measure_columns(self, t_s, detector_pose_xyt):
         p = np.asarray(detector_pose_xyt)
         cols = {"t": np.asarray(t_s) + 0.1, "x": p[:, 0], "y": p[:, 1], "theta": p[:, 2]}
-        return pd.DataFrame({**cols, "room": np.zeros(len(p), dtype=int)})
+        return {**cols, "room": np.zeros(len(p), dtype=int)}
 
 
 def test_the_detector_sees_the_truth_through_its_mount_at_its_own_rate():

@@ -373,7 +373,19 @@ class Northstar:
     # ---- the public interface ----
 
     def measure(self, t_s, detector_pose_xyt) -> pd.DataFrame:
+        """Fixes as a DataFrame; see :meth:`measure_columns` for the semantics."""
+        cols = self.measure_columns(t_s, detector_pose_xyt)
+        if cols is None:
+            return _empty()
+        return pd.DataFrame(cols, columns=list(COLUMNS))
+
+    def measure_columns(self, t_s, detector_pose_xyt) -> dict[str, np.ndarray] | None:
         """Fixes the detector reports while it moves through the given poses.
+
+        The same as :meth:`measure` as a dict of arrays (None when there is no fix):
+        an online caller stepping the simulation at 240 Hz gets a frame only every
+        24th call, and building an empty DataFrame each time would cost more than the
+        model itself.
 
         Parameters
         ----------
@@ -384,15 +396,15 @@ class Northstar:
 
         Returns
         -------
-        pandas.DataFrame
-            One row per reported fix, columns :data:`COLUMNS`: ``t`` (frame time plus
-            latency), pose in the room frame of the reported projector (``room`` is its
-            ID), the model's predicted variances, the number of spots seen (all rooms)
-            and the two spots' intensities. A frame is taken at the first pose at or
-            after each tick of the detector's clock (ticks every ``1 / rate_hz`` from
-            the first time ever given). Frames without both spots of a room give no
-            row; neither do the first N - 1 frames of a window (a new room or a gap
-            restarts it).
+        dict of arrays, or None
+            One entry per reported fix in each of the columns :data:`COLUMNS`:
+            ``t`` (frame time plus latency), pose in the room frame of the reported
+            projector (``room`` is its ID), the model's predicted variances, the number
+            of spots seen (all rooms) and the two spots' intensities. A frame is taken
+            at the first pose at or after each tick of the detector's clock (ticks
+            every ``1 / rate_hz`` from the first time ever given). Frames without both
+            spots of a room give no fix; neither do the first N - 1 frames of a window
+            (a new room or a gap restarts it).
         """
         t = np.atleast_1d(np.asarray(t_s, dtype=float))
         pose = np.asarray(detector_pose_xyt, dtype=float)
@@ -406,7 +418,7 @@ class Northstar:
         if len(t) and (np.any(np.diff(t) <= 0) or t[0] <= self._last_t_s):
             raise ValueError("Northstar times must be strictly increasing across calls")
         if len(t) == 0:
-            return _empty()
+            return None
         self._last_t_s = float(t[-1])
         if self._t0_s is None:
             self._t0_s = float(t[0])
@@ -415,12 +427,12 @@ class Northstar:
         self._last_tick = int(tick[-1])
         idx = np.flatnonzero(new)
         if len(idx) == 0:
-            return _empty()
+            return None
         frames = self._frames(pose[idx])
         room = self._hand_off(frames["q"])
         return self._window(t[idx], room, frames)
 
-    def _window(self, t_frame, room, fr) -> pd.DataFrame:
+    def _window(self, t_frame, room, fr) -> dict[str, np.ndarray] | None:
         """Decide each frame's heading sign, then average runs of N frames of one room."""
         par = self.params
         n_win = par.window_size
@@ -461,7 +473,7 @@ class Northstar:
             self._carry = None
         e = np.flatnonzero(emit)
         if len(e) == 0:
-            return _empty()
+            return None
         win = e[:, None] - np.arange(n_win)[None, ::-1]  # (fixes, N) frame indices
         mean = {k: cur[k][win].mean(axis=1) for k in cur if k not in ("room", "theta")}
         # the mean of the headings as numbers, taken about their circular mean so that
@@ -472,22 +484,19 @@ class Northstar:
         en = e - offset  # index among this call's frames
         ids = np.array([p.room_id for p in self.projectors])
         inten = fr["intensity"][en, room[en]]
-        return pd.DataFrame(
-            {
-                "t": t_frame[en] + par.latency_s,
-                "x": mean["x"],
-                "y": mean["y"],
-                "theta": np.atleast_1d(theta_avg),
-                "room": ids[room[en]],
-                "var_x": mean["vnx"] / n_win + mean["vbx"],
-                "var_y": mean["vny"] / n_win + mean["vby"],
-                "var_theta": mean["vnt"] / n_win + mean["vbt"],
-                "n_spots": fr["visible"][en].sum(axis=(1, 2)),
-                "intensity_1": inten[:, 0],
-                "intensity_2": inten[:, 1],
-            },
-            columns=list(COLUMNS),
-        )
+        return {
+            "t": t_frame[en] + par.latency_s,
+            "x": mean["x"],
+            "y": mean["y"],
+            "theta": np.atleast_1d(theta_avg),
+            "room": ids[room[en]],
+            "var_x": mean["vnx"] / n_win + mean["vbx"],
+            "var_y": mean["vny"] / n_win + mean["vby"],
+            "var_theta": mean["vnt"] / n_win + mean["vbt"],
+            "n_spots": fr["visible"][en].sum(axis=(1, 2)),
+            "intensity_1": inten[:, 0],
+            "intensity_2": inten[:, 1],
+        }
 
 
 def _fix_variance(q, m, theta, var_m2):

@@ -299,10 +299,6 @@ def _join(chunks: list[Columns]) -> Columns:
     return {k: np.concatenate([c[k] for c in chunks]) for k in chunks[0]}
 
 
-def _columns_of(frame: pd.DataFrame) -> Columns:
-    return {c: frame[c].to_numpy() for c in frame.columns}
-
-
 class SensorRig:
     """Samples every fitted sensor from the truth an engine records, and builds the log.
 
@@ -421,8 +417,7 @@ class SensorRig:
 
     def _measure_northstar(self, b) -> Columns | None:
         pose = compose(b["truth"][:, :3], self.config.northstar_mount.as_array())
-        out = self.models.northstar.measure(b["t"], pose)
-        return None if out is None or not len(out) else _columns_of(out)
+        return self.models.northstar.measure_columns(b["t"], pose)
 
     def _measure_sonar(self, b) -> Columns:
         pose = compose(b["truth"][:, :3], self.config.sonar_mount.as_array())
