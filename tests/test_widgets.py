@@ -142,3 +142,7 @@ def test_plots_write_nothing_to_stderr(capfd):
     widgets.plot_northstar_distance(3.5)
     widgets.plot_controller_gains(0.5, 4.0, 2.0)
     assert capfd.readouterr().err == ""
+
+
+def test_no_live_frontend_outside_a_kernel():
+    assert widgets.live_frontend() is False

@@ -4,7 +4,9 @@ Each figure comes in three parts: a function that computes what the figure shows
 on its numbers), a plotting function of the knob values that draws it on a given axes
 (the book's static figures call it for a few settings side by side), and an
 ``interactive_<x>()`` that returns an ``ipywidgets.interactive`` panel (sliders and the
-figure) for a live Jupyter kernel (ipywidgets is imported only there).
+figure) for a live Jupyter kernel (ipywidgets is imported only there). A chapter builds
+the panel only when :func:`live_frontend` says a person is at the keyboard, so the
+book's build creates no widget (no widget state and no widget JavaScript in its pages).
 
 - :func:`plot_gyrodometry_qr`: Q and R of the thesis's gyrodometry filter (Sec. 4.6.1)
   on a drive with a wheel slip;
@@ -35,6 +37,7 @@ __all__ = [
     "interactive_controller_gains",
     "interactive_gyrodometry_qr",
     "interactive_northstar_distance",
+    "live_frontend",
     "northstar_at_distance",
     "plot_controller_gains",
     "plot_gyrodometry_qr",
@@ -299,6 +302,22 @@ def interactive_controller_gains():
 
 
 # --- plumbing ------------------------------------------------------------------------------
+
+
+def live_frontend() -> bool:
+    """True in a Jupyter kernel whose frontend takes keyboard input (JupyterLab, Notebook,
+    VS Code: their execute requests allow stdin); False in plain Python and under
+    nbclient, which runs the book's chapters with stdin disabled.
+
+    ipykernel keeps the current request's flag in ``kernel._allow_stdin``; it has no
+    public accessor, and asking with ``input()`` would block a live session.
+    """
+    try:
+        from IPython import get_ipython
+    except ImportError:
+        return False
+    kernel = getattr(get_ipython(), "kernel", None)
+    return bool(getattr(kernel, "_allow_stdin", False))
 
 
 def _figure(ax, size):
