@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import numpy as np
 import pytest
 
 from indoorloc.teaching import check_file, exercise_names, get_exercise
@@ -64,3 +65,64 @@ def test_broken_files_are_reported_not_raised(tmp_path, cli):
     raises.write_text("def my_odometry(a, b, p):\n    return 1 / 0\n")
     code, out, _ = cli("check", "odometry-ticks", raises)
     assert code == 1 and "ZeroDivisionError" in out and "raises.py:2" in out
+
+
+MISTAKES = [
+    (
+        "mt-revolution",
+        ("newest - counts_per_rev)", "newest - counts_per_rev + 1)"),
+        "whole revolution",
+    ),
+    (
+        "mt-revolution",
+        ("(te[m[ok]] - te[j[ok]])", "(np.asarray(t_eval_s)[ok] - te[j[ok]])"),
+        "evaluation time",
+    ),
+    (
+        "northstar-rooms",
+        ("compose(room_pose, local)", "compose(local, room_pose)"),
+        "wrong way round",
+    ),
+    (
+        "northstar-rooms",
+        ("frames[int(r)] for r", "projectors[0].pose_xyt for r"),
+        "first projector",
+    ),
+    ("switching-hold", ("left = hold_cycles", "left = hold_cycles - 1"), "triggering cycle"),
+    (
+        "switching-hold",
+        ("if have_gyro and abs", "if left == 0 and have_gyro and abs"),
+        "does not start it again",
+    ),
+    ("adaptive-beacon", ("mx, my, _ = mount_xyt", "mx, my = 0.0, 0.0"), "lever arm"),
+    (
+        "adaptive-beacon",
+        ("if r @ np.linalg.solve(S, r) > gate", "if r @ np.linalg.solve(R, r) > gate"),
+        "R alone",
+    ),
+    ("landmark-offset", ("0.0, dr[0], dr[1]],", "0.0, -dr[0], -dr[1]],"), "dx, dy"),
+    ("thesis-offsets", ("goal[1] - 0.025", "goal[1] + 0.025"), "raised by 25 mm"),
+    (
+        "thesis-offsets",
+        ("pose[0] + 0.065, pose[1] + 0.065", "pose[0] + 65, pose[1] + 65"),
+        "millimetres",
+    ),
+    ("twin-slip", ("dv_max = mu * g_m_s2 * dt_s", "dv_max = mu * g_m_s2"), "not mu g dt"),
+    (
+        "twin-slip",
+        ("np.clip(cmd[k] - v, -dv_max, dv_max)", "np.clip(cmd[k] - v, -np.inf, dv_max)"),
+        "braking is not",
+    ),
+]
+
+
+@pytest.mark.parametrize(("name", "edit", "phrase"), MISTAKES)
+def test_known_mistakes_are_named(tmp_path, name, edit, phrase):
+    solution = get_exercise(name).solution_path.read_text()
+    assert edit[0] in solution
+    path = tmp_path / "mine.py"
+    path.write_text(solution.replace(edit[0], edit[1]))
+    with np.errstate(all="ignore"):
+        result = check_file(name, path, seed=5)
+    assert not result.passed
+    assert phrase in result.report()
