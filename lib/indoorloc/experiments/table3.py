@@ -155,10 +155,13 @@ def _score_log(log, stop_end_s, methods) -> dict:
 
 
 # ------------------------------------------------------------------ experiment 1
-def experiment1_trial(seed: int, line: str, methods=METHODS, length_m: float = 3.0) -> dict:
+def experiment1_trial(
+    seed: int, line: str, methods=METHODS, length_m: float = 3.0, engine: str = "kinematic"
+) -> dict:
     """One seed of experiment 1 along one line: per stop, each method's mean and std.
 
-    ``length_m`` below 3 keeps only the stops up to that distance (quick runs).
+    ``length_m`` below 3 keeps only the stops up to that distance (quick runs);
+    ``engine="pybullet"`` drives the line over the lab's floor defects (slow).
     """
     from ..simulation.scenarios import EXP1_DWELL_S, get_scenario, run_scenario
 
@@ -166,7 +169,7 @@ def experiment1_trial(seed: int, line: str, methods=METHODS, length_m: float = 3
     if length_m < 3.0:
         keep = round(length_m / 0.1)
         sc = replace(sc, waypoints=sc.waypoints[:keep])
-    log = run_scenario(sc, seed=seed, engine="kinematic")
+    log = run_scenario(sc, seed=seed, engine=engine)
     log = calibrated(log, thesis_calibration(log, seed))
     ends = [t + EXP1_DWELL_S for t in log.meta["source"]["arrivals_t_s"]]
     return {"line": line, **_score_log(log, ends, methods)}
@@ -225,6 +228,7 @@ def experiment2_log(
     driver: str = DRIVER,
     corners=None,
     dwell_s: float = EXP2_DWELL_S,
+    engine: str = "kinematic",
 ):
     """Experiment 2 driven by the controller on ``driver``'s pose; the calibrated log.
 
@@ -245,7 +249,7 @@ def experiment2_log(
         params=ESTIMATOR_PARAMS,
     )
     sim = make_simulator(
-        "kinematic",
+        engine,
         robot_true=LAB_ROBOT_TRUE,
         seed=seed,
         start_pose=(0.0, 0.0, math.pi / 2),  # the thesis's home pose, facing +y
@@ -271,7 +275,11 @@ def experiment2_log(
 
 
 def experiment2_trial(
-    seed: int, methods=METHODS, driver: str = DRIVER, quick: bool = False
+    seed: int,
+    methods=METHODS,
+    driver: str = DRIVER,
+    quick: bool = False,
+    engine: str = "kinematic",
 ) -> dict:
     """One seed of experiment 2: per stop, each method's mean and std (20 samples).
 
@@ -280,7 +288,8 @@ def experiment2_trial(
     from ..simulation.scenarios import EXP2_CORNERS
 
     corners = EXP2_CORNERS[:3] if quick else EXP2_CORNERS
-    log, drive = experiment2_log(seed, driver, corners, 2.0 if quick else EXP2_DWELL_S)
+    dwell = 2.0 if quick else EXP2_DWELL_S
+    log, drive = experiment2_log(seed, driver, corners, dwell, engine)
     out = _score_log(log, drive["stop_end_s"], methods)
     out["finished"] = bool(drive["finished"])
     out["duration_s"] = float(log.ground_truth["t"].iloc[-1])
@@ -461,7 +470,8 @@ def targets(table: dict) -> dict:
     """The issue's targets, measured: each a boolean with the numbers it compares.
 
     The thesis's ranking, from the mean error % of each run: odometry is the worst of
-    the thesis's Table 3 methods and method 2 the best, in both experiments; Northstar
+    the thesis's Table 3 methods and method 2 the best (and better than method 1, the
+    thesis's headline), in both experiments; Northstar
     within 2 m beats Northstar at 3 m (experiment 1). Ours: the EKF's mean on
     experiment 2 is <= 1 % and at most half of method 2's.
     """
@@ -473,9 +483,14 @@ def targets(table: dict) -> dict:
             mean["northstar"] = table[exp]["northstar_within_2m"]["error_pct"]["mean"]
         out[f"{exp}: odometry worst"] = (max(mean, key=mean.get) == "odometry", mean)
         out[f"{exp}: method 2 best"] = (min(mean, key=mean.get) == "method2", mean)
-    near = table["experiment1"]["northstar_within_2m"]["error_pct"]["mean"]
-    far = table["experiment1"]["northstar_at_3m"]["error_pct"]["mean"]
-    out["experiment1: northstar good within 2 m, poor at 3 m"] = (near < far, (near, far))
+        out[f"{exp}: method 2 beats method 1"] = (
+            mean["method2"] < mean["method1"],
+            (mean["method2"], mean["method1"]),
+        )
+    if "northstar_at_3m" in table["experiment1"]:  # absent from runs shorter than 3 m
+        near = table["experiment1"]["northstar_within_2m"]["error_pct"]["mean"]
+        far = table["experiment1"]["northstar_at_3m"]["error_pct"]["mean"]
+        out["experiment1: northstar good within 2 m, poor at 3 m"] = (near < far, (near, far))
     ekf = table["experiment2"]["ekf"]["error_pct"]["mean"]
     m2 = table["experiment2"]["method2"]["error_pct"]["mean"]
     out["experiment2: ekf <= 1 %"] = (ekf <= 1.0, ekf)

@@ -1,0 +1,142 @@
+"""Table 3 (thesis Sec. 4.9): stop sampling, Eq. 27, the mission loop, aggregation, CLI."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+import pandas as pd
+import pytest
+from scipy import stats
+
+from indoorloc import fusion
+from indoorloc.experiments import table3 as t3
+from indoorloc.experiments.montecarlo import trial_seeds
+from indoorloc.experiments.navigation import ESTIMATOR_PARAMS
+from indoorloc.navigation.mission import Mission, run_mission
+from indoorloc.simulation import make_simulator
+from indoorloc.simulation.scenarios import LAB_ROBOT_TRUE
+
+
+def _frame(t, x, y=None, theta=None):
+    n = len(t)
+    return pd.DataFrame(
+        {"t": t, "x": x, "y": np.zeros(n) if y is None else y,
+         "theta": np.zeros(n) if theta is None else theta}
+    )  # fmt: skip
+
+
+def test_stop_statistics_are_the_mean_and_spread_of_the_last_20_samples():
+    # An estimate that moves 0.1 m per 0.1 s sample: the 20 samples before t = 5 s are
+    # x = 3.1 .. 5.0, mean 4.05, population std 0.1 * sqrt((20^2 - 1) / 12).
+    t = np.round(np.arange(0.0, 6.0, 0.1), 10)
+    st = t3.stop_statistics(_frame(t, t.copy()), [5.0])
+    assert st["mean"][0, 0] == pytest.approx(4.05, abs=1e-12)
+    assert st["std"][0, 0] == pytest.approx(0.1 * math.sqrt((400 - 1) / 12), abs=1e-12)
+
+
+def test_stop_heading_statistics_live_on_the_circle():
+    # Headings alternating just either side of +-pi: mean pi (not 0), spread 0.01 rad.
+    t = np.round(np.arange(0.0, 3.0, 0.1), 10)
+    th = np.where(np.arange(t.size) % 2, math.pi - 0.01, -math.pi + 0.01)
+    st = t3.stop_statistics(_frame(t, np.zeros(t.size), theta=th), [2.9])
+    assert abs(abs(st["mean"][0, 2]) - math.pi) < 1e-9
+    assert st["std"][0, 2] == pytest.approx(0.01, abs=1e-9)
+
+
+def _trial(true_xy, travelled, est_xy):
+    est = np.column_stack([est_xy, np.zeros(len(est_xy))])
+    return {
+        "line": "x",
+        "stops": {"t_s": list(range(len(true_xy))), "true_xy_m": true_xy, "travelled_m": travelled},
+        "methods": {"m": {"mean": est.tolist(), "std": np.zeros_like(est).tolist()}},
+    }
+
+
+def test_eq27_is_the_error_over_the_distance_travelled():
+    trial = _trial([[1.0, 0.0], [2.0, 0.0]], [1.0, 2.5], [[1.0, 0.03], [2.04, 0.03]])
+    f = t3.eq27_per_stop(trial, "m")
+    assert f["error_pct"].tolist() == pytest.approx([3.0, 2.0], abs=1e-12)
+    assert f["from_origin_m"].tolist() == pytest.approx([1.0, 2.0])
+
+
+def test_aggregate_gives_the_seed_averages_and_a_student_t_interval():
+    # Two seeds, one stop each past MIN_TRAVEL_M (the first is too close to count).
+    configs, results, means = [], [], []
+    for seed, err in ((1, 0.02), (2, 0.05)):
+        configs.append({"experiment": "experiment2", "seed": seed})
+        results.append(_trial([[0.1, 0.0], [1.0, 0.0]], [0.1, 1.0], [[0.1, 0.5], [1.0, err]]))
+        means.append(100 * err)
+    out = t3.aggregate(results, configs)
+    assert set(out) == {"experiment2"}
+    e = out["experiment2"]["m"]["error_pct"]
+    assert set(e) == {"min", "max", "mean", "ci95"}
+    half = stats.t.ppf(0.975, 1) * np.std(means, ddof=1) / math.sqrt(2)
+    assert e["mean"] == pytest.approx(3.5)
+    assert e["min"] == e["max"] == pytest.approx(3.5)
+    assert e["ci95"] == pytest.approx([3.5 - half, 3.5 + half])
+
+
+def test_one_seed_has_no_interval():
+    out = t3.aggregate(
+        [_trial([[1.0, 0.0]], [1.0], [[1.0, 0.01]])], [{"experiment": "experiment1", "seed": 0}]
+    )
+    assert out["experiment1"]["m"]["error_pct"]["ci95"] == [None, None]
+
+
+def test_fast_dwell_loop_drives_the_same_run_as_run_mission():
+    # The same closed loop with each dwell advanced in one call: identical arrivals, truth
+    # and estimate (the simulator and the estimators are batch-invariant by design).
+    mission = Mission.along(((0, 0), (0, 0.5), (0.5, 0.5)), 0.25, 3.0, ESTIMATOR_PARAMS)
+    home = (0.0, 0.0, math.pi / 2)
+    sims = [make_simulator(robot_true=LAB_ROBOT_TRUE, seed=3, start_pose=home) for _ in "ab"]
+    ests = [fusion.make("method2", s.to_log()) for s in sims]
+    ref = run_mission(sims[0], ests[0], mission)
+    fast = t3.drive_mission(sims[1], ests[1], mission)
+    assert ref.finished and fast["finished"]
+    assert [a.t_rest_s for a in ref.arrivals] == [a.t_rest_s for a in fast["arrivals"]]
+    assert np.abs(sims[0].pose - sims[1].pose).max() < 1e-12
+    assert np.abs(ests[0].pose - ests[1].pose).max() < 1e-9
+    wheels = [s.to_log().wheels for s in sims]
+    assert wheels[0].equals(wheels[1])
+
+
+def test_experiment1_odometry_follows_the_wheel_size_difference():
+    # Driven straight on the truth, uncalibrated odometry turns by the tyres' difference:
+    # d_theta = d * r_nom (1/D_R - 1/D_L) * 2 / b_nom per metre (Eq. 1-7), so its lateral
+    # error is 0.5 * k * d^2 (the mean tyre is nominal: no scale error along the line).
+    trial = t3.experiment1_trial(trial_seeds(0, 1)[0], "y", methods=("odometry",), length_m=1.0)
+    nominal_d = 0.195
+    k = nominal_d * (1 / 0.1956 - 1 / 0.1944) / 0.330
+    f = t3.eq27_per_stop(trial, "odometry")
+    d = f["travelled_m"].to_numpy()
+    assert len(f) == 10 and d[-1] == pytest.approx(1.0, abs=0.005)
+    far = d >= 0.5
+    # 3 %: the arc's sagitta vs 0.5 k d^2, and encoder ticks (0.07 mm) at 1 cm errors
+    assert f["error_m"].to_numpy()[far] == pytest.approx(0.5 * abs(k) * d[far] ** 2, rel=0.03)
+
+
+def test_cli_prints_the_issue_json_shape(cli, tmp_path, monkeypatch):
+    monkeypatch.setenv("INDOORLOC_CACHE_DIR", str(tmp_path))
+    code, out, _ = cli("run", "table3", "--seeds", "2", "--quick", "--json")
+    assert code == 0
+    result = json.loads(out)
+    assert set(result) == {"experiment1", "experiment2"}
+    for table in result.values():
+        assert set(t3.METHODS) <= set(table)
+        for entry in table.values():
+            assert set(entry) == {"error_pct"}
+            e = entry["error_pct"]
+            assert set(e) == {"min", "max", "mean", "ci95"} and len(e["ci95"]) == 2
+            assert e["min"] <= e["mean"] <= e["max"]
+            assert e["ci95"][0] <= e["mean"] <= e["ci95"][1]
+    # the chapter's table and checks read the same result
+    frame = t3.table3_frame(result)
+    assert frame.loc["method2", ("exp. 2", "thesis")] == "4 - 4.5"
+    assert set(t3.targets(result)) >= {"experiment2: ekf <= 1 %"}
+
+
+def test_unknown_experiment_is_a_clear_error():
+    with pytest.raises(ValueError, match="experiment1"):
+        t3.table3_trial("experiment3", 0)
