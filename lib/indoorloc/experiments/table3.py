@@ -66,6 +66,7 @@ __all__ = [
     "table3_frame",
     "table3_trial",
     "targets",
+    "thin_fixes",
 ]
 
 METHODS = (*THESIS_METHODS, "ekf")
@@ -87,6 +88,12 @@ PRE_STANDSTILL_S = 10.0
 EXP2_STEP_M = 0.25
 EXP2_DWELL_S = 20.0
 """Experiment 2's 25 cm steps and 20 s stops (thesis Sec. 4.9.2)."""
+THINNED = ("ekf_coloured",)
+"""Scored again on experiment 2 with :func:`thin_fixes`: our proposed repair of the EKF."""
+THIN_STEP_M = 0.05
+"""Wheel travel between two fixes kept by :func:`thin_fixes`: a tenth of the ceiling
+halo's correlation length (``NorthstarParams.halo_corr_length_m``, 0.5 m), so the fixes
+a filter treats as independent are not 200 copies of one bias at a stop."""
 WITHIN_M = 2.0
 """Northstar's "optimum field of view" (thesis Sec. 4.9.3: 3-4 % within 2 m)."""
 FAR_M = 2.9
@@ -152,6 +159,32 @@ def _score_log(log, stop_end_s, methods) -> dict:
         st = stop_statistics(est, stop_end_s)
         out["methods"][m] = {"mean": st["mean"].tolist(), "std": st["std"].tolist()}
     return out
+
+
+def thin_fixes(log, step_m: float = THIN_STEP_M):
+    """A copy of ``log`` keeping a beacon fix only after ``step_m`` of wheel travel.
+
+    Travel is the mean of the two wheels' absolute encoder travel (nominal wheel size),
+    so turning on the spot counts (the detector sits off the axle) and standing still
+    does not: a stop keeps its first fix. No ground truth is used.
+    """
+    from ..logs import Log
+
+    if not step_m > 0:
+        raise ValueError(f"step_m must be positive, got {step_m!r}")
+    w, r = log.wheels, log.robot
+    ticks = w[["ticks_left", "ticks_right"]].to_numpy(dtype=float)
+    per_tick = np.array([r.metres_per_tick_left, r.metres_per_tick_right])
+    step = np.abs(np.diff(ticks, axis=0, prepend=ticks[:1])) * per_tick
+    travel = np.cumsum(step.mean(axis=1))
+    at_fix = np.interp(log.beacon["t"].to_numpy(dtype=float), w["t"].to_numpy(dtype=float), travel)
+    keep, last = [], -math.inf
+    for i, s in enumerate(at_fix):
+        if s - last >= step_m:
+            keep.append(i)
+            last = s
+    beacon = log.beacon.iloc[keep].reset_index(drop=True)
+    return Log(dict(log.meta), {**log.streams, "beacon": beacon}, log.path)
 
 
 # ------------------------------------------------------------------ experiment 1
@@ -280,10 +313,12 @@ def experiment2_trial(
     driver: str = DRIVER,
     quick: bool = False,
     engine: str = "kinematic",
+    thinned=(),
 ) -> dict:
     """One seed of experiment 2: per stop, each method's mean and std (20 samples).
 
-    ``quick``: the path's first two legs with 2 s stops (tests).
+    ``thinned`` methods are scored again on :func:`thin_fixes`'s log, as
+    ``"<method>_thinned"``. ``quick``: the path's first two legs with 2 s stops (tests).
     """
     from ..simulation.scenarios import EXP2_CORNERS
 
@@ -291,6 +326,9 @@ def experiment2_trial(
     dwell = 2.0 if quick else EXP2_DWELL_S
     log, drive = experiment2_log(seed, driver, corners, dwell, engine)
     out = _score_log(log, drive["stop_end_s"], methods)
+    if thinned:
+        extra = _score_log(thin_fixes(log), drive["stop_end_s"], thinned)["methods"]
+        out["methods"].update({f"{m}_thinned": v for m, v in extra.items()})
     out["finished"] = bool(drive["finished"])
     out["duration_s"] = float(log.ground_truth["t"].iloc[-1])
     return out
@@ -305,7 +343,9 @@ def table3_trial(experiment: str, seed: int, **kwargs) -> dict:
     raise ValueError(f"experiment must be 'experiment1' or 'experiment2', not {experiment!r}")
 
 
-def table3_configs(seed: int = 0, seeds: int = 8, quick: bool = False, methods=METHODS):
+def table3_configs(
+    seed: int = 0, seeds: int = 8, quick: bool = False, methods=METHODS, thinned=THINNED
+):
     """Trial configurations: experiment 2's (the long ones) first, then experiment 1's.
 
     One seed is one session in the lab: the same Northstar installation and robot for
@@ -313,7 +353,16 @@ def table3_configs(seed: int = 0, seeds: int = 8, quick: bool = False, methods=M
     """
     ss = trial_seeds(seed, seeds)
     m = list(methods)
-    exp2 = [{"experiment": "experiment2", "seed": s, "methods": m, "quick": quick} for s in ss]
+    exp2 = [
+        {
+            "experiment": "experiment2",
+            "seed": s,
+            "methods": m,
+            "quick": quick,
+            "thinned": list(thinned),
+        }
+        for s in ss
+    ]
     length = {"length_m": 1.0} if quick else {}
     exp1 = [
         {"experiment": "experiment1", "seed": s, "line": line, "methods": m, **length}
