@@ -5,7 +5,7 @@ author: "The indoorloc authors, after J. Zhou (2011)"
 copyright: "2026"
 logo: ""
 only_build_toc_files: true
-exclude_patterns: [".venv/*", "_build/*", "lib/*", "tests/*", "data/*", ".cache/*", "README.md"]
+exclude_patterns: [".*", "**/.*", "_build", "lib", "tests", "data", "README.md", "notebooks/exercises"]
 
 execute:
   # Every chapter runs on every build: the book is a test.
