@@ -59,13 +59,19 @@ from .base import Estimator, register_method
 
 __all__ = [
     "EKF",
+    "SCALE_EKF_PARAMS",
     "BeaconErrorParams",
     "BeaconNoise",
     "ColouredBeaconEKF",
+    "CommandCalibration",
     "EKFParams",
     "FilterpyEKF",
     "GyroScaleParams",
+    "OdometryScaleParams",
+    "ScaleEKF",
+    "apply_command_calibration",
     "beacon_model",
+    "calibrate_commands",
     "calibrate_mount_yaw",
     "landmark_model",
     "process_noise",
@@ -191,6 +197,17 @@ class EKFParams:
     ``[sensors.<beacon>.params] latency_s`` from meta.toml, else 0."""
     use_beacon_heading: bool = True
     """False: beacon fixes update position only (used to calibrate a mounting yaw)."""
+    command_travel_var_m2_per_m: float = 4e-3
+    """Along-track variance per metre when the odometry holds velocity COMMANDS
+    (``[source] odometry_is_commands``): a command is not a measurement of the motion
+    (acceleration limits, slip, a calibrated but imperfect scale): 6 cm after 1 m."""
+    command_lateral_var_m2_per_m: float = 1e-3
+    """Cross-track variance per metre on commands (3 cm after 1 m)."""
+    command_heading_var_rad2_per_m: float = 4e-2
+    """Heading variance per metre on commands (11 deg/m): commanded turns are executed
+    loosely, and there is no gyro to catch it."""
+    command_heading_var_rad2_per_rad: float = 4e-2
+    """Heading variance per radian turned on commands (a 20 % turn-rate error)."""
 
 
 def beacon_model(x, mount) -> tuple[tuple[float, float, float], np.ndarray]:
@@ -360,7 +377,17 @@ class EKF(Estimator):
 
     def __init__(self, robot=None, meta=None, params: EKFParams | None = None, landmarks=None):
         super().__init__(robot, meta)
-        self.params = params or EKFParams()
+        p = params or EKFParams()
+        if (self.meta.get("source") or {}).get("odometry_is_commands"):
+            # commanded velocities, not wheel measurements: the looser motion noise
+            p = replace(
+                p,
+                travel_var_m2_per_m=p.command_travel_var_m2_per_m,
+                lateral_var_m2_per_m=p.command_lateral_var_m2_per_m,
+                wheel_heading_var_rad2_per_m=p.command_heading_var_rad2_per_m,
+                wheel_heading_var_rad2_per_rad=p.command_heading_var_rad2_per_rad,
+            )
+        self.params = p
         self.landmarks = _landmark_map(landmarks)
         self.beacon_mount = sensor_mount(self.meta, "beacon")
         self.calibration = _calibration(self.meta, self.robot)
@@ -689,11 +716,15 @@ class EKF(Estimator):
         (sx, sy, _), _ = beacon_model(self._x, self.landmark_mount)
         if math.hypot(lm[0] - sx, lm[1] - sy) < 1e-3:
             return False  # on the landmark: its bearing is undefined
-        (r, bearing), H = landmark_model(self._x, self.landmark_mount, lm)
+        (r, bearing), H = self._landmark_prediction(lm)
         sr = max(p.landmark_range_std_m, p.landmark_range_rel * float(d["range"]))
         R = np.array([[sr * sr, 0.0], [0.0, p.landmark_bearing_std_rad**2]])
         innov = np.array([float(d["range"]) - r, _wrap(float(d["bearing"]) - bearing)])
         return self._update(t_s, "landmark_obs", innov, H, R)
+
+    def _landmark_prediction(self, lm):
+        """Predicted (range, bearing) of landmark ``lm`` and H (see :class:`ScaleEKF`)."""
+        return landmark_model(self._x, self.landmark_mount, lm)
 
     def _update(self, t_s: float, stream: str, innov, H, R) -> bool:
         """Gated Joseph-form update with innovation ``innov`` (angles already wrapped)."""
@@ -1015,3 +1046,187 @@ def calibrate_mount_yaw(log, max_range_m: float | None = None, params: EKFParams
         raise ValueError(f"no beacon fix within {reach} m of the projector to calibrate from")
     sd = np.sqrt(np.interp(t, track["t"], track["cov_tt"]).mean())
     return float(np.angle(np.mean(np.exp(1j * d)))), float(sd)
+
+
+@dataclass(frozen=True)
+class CommandCalibration:
+    """Delay and scale of commanded velocities, estimated from a log.
+
+    The result of :func:`calibrate_commands`; :func:`apply_command_calibration` applies it.
+    """
+
+    delay_s: float
+    """How long the motion lags the command stamped with it."""
+    v_scale: float
+    """True speed / commanded speed."""
+    omega_scale: float
+    """True yaw rate / commanded yaw rate."""
+    pairs: int
+    """Pairs of consecutive sightings of one landmark the fit used."""
+
+
+def _robust_lstsq(A: np.ndarray, y: np.ndarray, rounds: int = 4):
+    """Least squares, refitted without rows beyond 3 robust sigmas (MAD): the sightings
+    have heavy tails (a misread barcode, a partly hidden cylinder)."""
+    keep = np.ones(len(y), dtype=bool)
+    for _ in range(rounds):
+        k, *_ = np.linalg.lstsq(A[keep], y[keep], rcond=None)
+        res = y - A @ k
+        sigma = 1.4826 * float(np.median(np.abs(res[keep])))
+        keep = np.abs(res) <= 3.0 * sigma
+    return k, float(np.sum(np.minimum((res / sigma) ** 2, 9.0)))
+
+
+def calibrate_commands(
+    log,
+    max_gap_s: float = 1.0,
+    delays_s: np.ndarray | None = None,
+) -> CommandCalibration:
+    """Estimate the command delay and scales of a log from its landmark sightings alone.
+
+    A calibration step (no reference pose is used): between two sightings of one
+    landmark ``dt <= max_gap_s`` apart, a static landmark at range r and bearing b moves
+    in the robot's frame by the robot's own motion,
+
+        dr = -k_v cos(b) dV,        db = -k_w dW + k_v sin(b) / r dV,
+
+    with dV, dW the commanded travel and turn integrated (zero-order hold) over the
+    interval shifted by the delay. For each candidate delay the scales follow by robust
+    linear least squares (range equation for ``k_v``, then the bearing equation for
+    ``k_w``); the delay with the least clipped bearing residual wins.
+
+    Returns
+    -------
+    CommandCalibration
+    """
+    odo, obs = log.odometry, log.landmark_obs
+    if odo is None or obs is None or not len(obs):
+        raise ValueError("calibrate_commands needs odometry.csv and landmark_obs.csv")
+    to = odo["t"].to_numpy(dtype=float)
+    step = np.diff(to)
+    cum_v = np.concatenate([[0.0], np.cumsum(odo["v"].to_numpy()[:-1] * step)])
+    cum_w = np.concatenate([[0.0], np.cumsum(odo["omega"].to_numpy()[:-1] * step)])
+    o = obs.sort_values(["landmark_id", "t"], kind="stable")
+    t, r = o["t"].to_numpy(dtype=float), o["range"].to_numpy(dtype=float)
+    b, lid = o["bearing"].to_numpy(dtype=float), o["landmark_id"].to_numpy()
+    gap = np.diff(t)
+    i = np.flatnonzero((lid[1:] == lid[:-1]) & (gap > 0) & (gap <= max_gap_s))
+    if len(i) < 20:
+        raise ValueError(f"only {len(i)} pairs of sightings within {max_gap_s} s: too few")
+    j = i + 1
+    d_r, d_b = r[j] - r[i], wrap_angle(b[j] - b[i])
+    b_m, r_m = 0.5 * (b[i] + b[j]), 0.5 * (r[i] + r[j])
+    best = None
+    for delay in np.arange(0.0, 0.5, 0.01) if delays_s is None else delays_s:
+        dV = np.interp(t[j] - delay, to, cum_v) - np.interp(t[i] - delay, to, cum_v)
+        dW = np.interp(t[j] - delay, to, cum_w) - np.interp(t[i] - delay, to, cum_w)
+        (kv,), _ = _robust_lstsq((-dV * np.cos(b_m) / r_m)[:, None], d_r / r_m)
+        (kw,), score = _robust_lstsq(-dW[:, None], d_b - kv * dV * np.sin(b_m) / r_m)
+        if best is None or score < best[0]:
+            best = (score, float(delay), float(kv), float(kw))
+    _, delay, kv, kw = best
+    return CommandCalibration(delay, kv, kw, len(i))
+
+
+def apply_command_calibration(log, cal: CommandCalibration):
+    """A copy of ``log`` with its commands delayed and scaled (recorded in its meta)."""
+    from ..logs import Log
+
+    odo = log.odometry.copy()
+    odo["t"] = odo["t"] + cal.delay_s
+    odo["v"] = odo["v"] * cal.v_scale
+    odo["omega"] = odo["omega"] * cal.omega_scale
+    meta = dict(log.meta)
+    meta["command_calibration"] = {
+        k: getattr(cal, k) for k in ("delay_s", "v_scale", "omega_scale", "pairs")
+    }
+    return Log(meta, {**log.streams, "odometry": odo})
+
+
+@dataclass(frozen=True)
+class OdometryScaleParams:
+    """The odometry's speed and yaw-rate scale factors as states of :class:`ScaleEKF`."""
+
+    std: float = 0.1
+    """Prior std of each scale around 1 (10 %: commanded velocities overstate the motion
+    by about that much, Leung et al. 2011; encoders after UMBmark are far better)."""
+    rw_var_per_m: float = 1e-6
+    """Random walk of each scale per metre travelled (a tyre wears, a battery sags)."""
+    range_std: float = 0.05
+    """Prior std of the landmark sensor's range scale around 1: a camera that ranges by
+    a landmark's apparent size errs in proportion if its focal length is off (5 %)."""
+
+
+SCALE_EKF_PARAMS = replace(EKFParams(), landmark_range_rel=0.08)
+""":class:`ScaleEKF`'s settings: :class:`EKFParams` with a real camera's range noise. One
+MRCLAM range reading errs by 4 % against Vicon (Leung et al. 2011), but successive
+sightings of one landmark share their error (correlation 0.95 within 1 s): a filter
+that takes them as independent is told twice that spread (a run of sightings is worth
+a few). The simulator's landmark sensor has white errors and keeps the 2 % default."""
+
+
+@register_method("ekf_scale")
+class ScaleEKF(FilterpyEKF):
+    """:class:`FilterpyEKF` plus the odometry's speed and yaw-rate scales and the landmark
+    sensor's range scale as states.
+
+    Travel is ``k_v dP`` and, without a gyro, the turn ``k_w omega dt``; a landmark's
+    range reads ``k_r r``. The absolute updates (landmarks, fixes) observe the scales
+    over the run, so an odometry source that misstates the motion (commanded
+    velocities; an uncalibrated wheel) and a camera whose ranges are stretched are
+    corrected in the filter rather than by hand.
+    """
+
+    def __init__(self, robot=None, meta=None, params=None, landmarks=None,
+                 odometry_scale: OdometryScaleParams | None = None):  # fmt: skip
+        self.odometry_scale = odometry_scale or OdometryScaleParams()
+        super().__init__(robot, meta, params or SCALE_EKF_PARAMS, landmarks)
+        self.n_state = 7
+        self.kf = _StatePassingEKF(self.n_state, 1)
+        self.kf.x = np.zeros(self.n_state)
+
+    def start(self, t_s: float, pose0, cov0=None) -> None:
+        super().start(t_s, pose0, cov0)
+        x, P = np.array(self.kf.x), np.array(self.kf.P)
+        x[4:] = 1.0
+        P[4:, :] = 0.0
+        P[:, 4:] = 0.0
+        P[4, 4] = P[5, 5] = self.odometry_scale.std**2
+        P[6, 6] = self.odometry_scale.range_std**2
+        self.kf.x, self.kf.P = x, P
+
+    @property
+    def odometry_scales(self) -> tuple[float, float]:
+        """Current (speed scale, yaw-rate scale)."""
+        return float(self.kf.x[4]), float(self.kf.x[5])
+
+    @property
+    def range_scale(self) -> float:
+        return float(self.kf.x[6])
+
+    def _landmark_prediction(self, lm):
+        (r, bearing), H = landmark_model(self._x, self.landmark_mount, lm)
+        k = self.kf.x[6]
+        Hn = np.zeros((2, self.n_state))
+        Hn[:, :4] = H
+        Hn[0, :4] *= k
+        Hn[0, 6] = r
+        return (k * r, bearing), Hn
+
+    def _predict(self, dt: float, dP: float, w: float, gyro: bool, q_th: float) -> None:
+        x = self.kf.x
+        kv, kw = x[4], x[5]
+        wk = w if gyro else kw * w
+        x4, F4, g4 = unicycle_step(x[:4], dt, kv * dP, wk, gyro)
+        n = self.n_state
+        F, g_th, x_new = np.eye(n), np.zeros(n), x.copy()
+        F[:4, :4], g_th[:4], x_new[:4] = F4, g4, x4
+        m = x[2] + 0.5 * _wrap(x4[2] - x[2])
+        F[0, 4], F[1, 4] = dP * math.cos(m), dP * math.sin(m)  # d(x, y)/d k_v
+        if not gyro:
+            F[:4, 5] = g4 * w * dt  # the turn k_w w dt enters like heading noise
+        Q = np.zeros((n, n))
+        Q[:4, :4] = process_noise(self.params, x[:4], x4, dt, kv * dP, q_th, g4)
+        Q[4, 4] = Q[5, 5] = self.odometry_scale.rw_var_per_m * abs(dP)
+        self.kf.F, self.kf.Q = F, Q
+        self.kf.predict(u=x_new)

@@ -1,0 +1,232 @@
+"""Analysis of one log: every applicable estimator, scored against the log's reference.
+
+What the "Real robots" chapter and ``indoorloc report`` share:
+
+* :func:`applicable_methods`: the registered methods a log's streams can feed;
+* :func:`prepare`: the calibration steps a log calls for, estimated from the log itself
+  (commanded velocities: delay and scales by :func:`~indoorloc.fusion.ekf.calibrate_commands`);
+* :func:`scored_mask`: which reference rows to score, leaving out the spans around the
+  jumps an importer flagged (``ground_truth.csv`` column ``jump``: a SLAM reference that
+  relocalises is wrong there, not the estimate);
+* :func:`analyse`: run the methods and score them (ATE, RPE over 1 s, error % of
+  distance, NEES; :mod:`indoorloc.evaluation`).
+
+:func:`write_report` executes the analysis notebook (``reports/analysis.md``, shipped with
+the package) on a log with papermill and writes it as one self-contained HTML file.
+"""
+
+from __future__ import annotations
+
+import math
+import tempfile
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from . import fusion
+from .evaluation import Association, associate, evaluate, nees, rpe
+from .fusion.ekf import apply_command_calibration, calibrate_commands
+from .logs import Log, read_log
+
+__all__ = [
+    "JUMP_MARGIN_S",
+    "JUMP_MERGE_S",
+    "NOTEBOOK",
+    "Analysis",
+    "analyse",
+    "applicable_methods",
+    "prepare",
+    "scored_mask",
+    "scored_rpe",
+    "write_report",
+]
+
+NOTEBOOK = Path(__file__).parent / "reports" / "analysis.md"
+"""The analysis notebook (MyST Markdown, one ``parameters`` cell: ``log_dir``)."""
+
+MOTION = ("odometry", "wheels")
+
+NEEDS: dict[str, tuple[str, ...]] = {
+    "gyrodometry": ("gyro",),
+    "gyrodometry_switching": ("gyro",),
+    "method1": ("gyro", "beacon"),
+    "method2": ("gyro", "beacon"),
+    "ekf_coloured": ("beacon",),
+}
+"""Streams a method needs beyond a motion stream (the thesis's switching methods need the
+gyro and Northstar; the coloured filter models Northstar's errors)."""
+
+SKIPPED = ("ekf_filterpy", "northstar")
+"""Not run: the filterpy EKF is the same filter as ``ekf`` (its test reference), and the
+Northstar window average is a sensor, not a localization of the whole run."""
+
+JUMP_MERGE_S = 60.0
+"""Flagged jumps closer than this form one span: a reference that jumps away and back."""
+JUMP_MARGIN_S = 5.0
+"""Margin left out either side of a span: the reference settles after a relocalisation."""
+
+
+def applicable_methods(log: Log) -> list[str]:
+    """Registered methods that ``log``'s streams can feed, in name order."""
+    if not any(s in log.streams for s in MOTION):
+        return []
+    return [
+        m
+        for m in fusion.method_names()
+        if m not in SKIPPED and all(s in log.streams for s in NEEDS.get(m, ()))
+    ]
+
+
+def prepare(log: Log) -> tuple[Log, dict]:
+    """The log the estimators should see, and what was done to it.
+
+    Commanded velocities (``[source] odometry_is_commands``) lead and overstate the motion:
+    when the log has landmark sightings the delay and scales are estimated from them
+    (:func:`~indoorloc.fusion.ekf.calibrate_commands`) and applied to the commands.
+    """
+    src = log.meta.get("source", {})
+    if src.get("odometry_is_commands") and log.landmark_obs is not None:
+        cal = calibrate_commands(log)
+        return apply_command_calibration(log, cal), {
+            "delay_s": cal.delay_s,
+            "v_scale": cal.v_scale,
+            "omega_scale": cal.omega_scale,
+            "pairs": cal.pairs,
+        }
+    return log, {}
+
+
+def scored_mask(ground_truth: pd.DataFrame, t_s: np.ndarray) -> np.ndarray:
+    """Which of the times ``t_s`` to score: outside the spans around flagged jumps.
+
+    Jumps within :data:`JUMP_MERGE_S` of each other join into one span; the span is
+    widened by :data:`JUMP_MARGIN_S` either side. Without a ``jump`` column every time counts.
+    """
+    t_s = np.asarray(t_s, dtype=float)
+    if "jump" not in ground_truth:
+        return np.ones(len(t_s), dtype=bool)
+    tj = ground_truth["t"].to_numpy(dtype=float)[ground_truth["jump"].to_numpy() != 0]
+    keep = np.ones(len(t_s), dtype=bool)
+    for lo, hi in jump_spans(tj):
+        keep &= (t_s < lo - JUMP_MARGIN_S) | (t_s > hi + JUMP_MARGIN_S)
+    return keep
+
+
+def jump_spans(t_jumps: np.ndarray) -> list[tuple[float, float]]:
+    """(first, last) time of each run of jumps closer than :data:`JUMP_MERGE_S`."""
+    spans: list[tuple[float, float]] = []
+    for t in np.sort(np.asarray(t_jumps, dtype=float)):
+        if spans and t - spans[-1][1] < JUMP_MERGE_S:
+            spans[-1] = (spans[-1][0], t)
+        else:
+            spans.append((t, t))
+    return spans
+
+
+@dataclass
+class Analysis:
+    """Every method's estimate on one log and, where there is a reference, its scores."""
+
+    log: Log
+    calibration: dict
+    estimates: dict[str, pd.DataFrame]
+    scores: pd.DataFrame | None
+    """One row per method: ATE, RPE, error %, NEES on the scored rows (None: no reference)."""
+    scored_fraction: float
+
+
+def _subset(a: Association, keep: np.ndarray) -> Association:
+    k = keep
+    return Association(a.t_s[k], a.estimate[k], a.truth[k], a.cov[k], a.distance_m[k])
+
+
+def scored_rpe(a: Association, keep: np.ndarray, delta_s: float = 1.0) -> dict:
+    """RPE over ``delta_s`` within each unbroken run of scored rows (no pair spans a gap)."""
+    edges = np.flatnonzero(np.diff(np.concatenate([[0], keep.astype(int), [0]])))
+    sq_t = sq_r = 0.0
+    pairs = 0
+    for lo, hi in zip(edges[::2], edges[1::2], strict=True):
+        r = rpe(_subset(a, np.arange(lo, hi)), delta_s)
+        if r["pairs"]:
+            sq_t += r["trans_rmse_m"] ** 2 * r["pairs"]
+            sq_r += r["rot_rmse_rad"] ** 2 * r["pairs"]
+            pairs += r["pairs"]
+    if not pairs:
+        return {"trans_rmse_m": math.nan, "rot_rmse_rad": math.nan, "pairs": 0}
+    return {
+        "trans_rmse_m": math.sqrt(sq_t / pairs),
+        "rot_rmse_rad": math.sqrt(sq_r / pairs),
+        "pairs": pairs,
+    }
+
+
+def _score(gt: pd.DataFrame, est: pd.DataFrame) -> dict:
+    a = associate(gt, est)
+    keep = scored_mask(gt, a.t_s)
+    err = a.position_error_m[keep]
+    has_cov = np.isfinite(a.cov).all(axis=(1, 2))
+    n = nees(a)[keep[has_cov]] if has_cov.any() else []
+    r = scored_rpe(a, keep)
+    full = evaluate(gt, est)
+    return {
+        "ate_rmse_m": float(np.sqrt(np.mean(err**2))),
+        "ate_all_rows_m": full["ate_rmse_m"],
+        "rpe_1s_m": r["trans_rmse_m"],
+        "rpe_1s_deg": math.degrees(r["rot_rmse_rad"]),
+        "error_pct_final": full["error_pct_of_distance"]["final"],
+        "distance_m": full["distance_m"],
+        "nees_mean": float(np.mean(n)) if len(n) else math.nan,
+    }
+
+
+def analyse(log: Log, methods: list[str] | None = None) -> Analysis:
+    """Prepare ``log``, run ``methods`` (default: every applicable one) and score them."""
+    ready, cal = prepare(log)
+    names = applicable_methods(ready) if methods is None else methods
+    estimates = {m: fusion.localize(ready, m) for m in names}
+    gt = ready.ground_truth
+    if gt is None:
+        return Analysis(ready, cal, estimates, None, math.nan)
+    scores = pd.DataFrame({m: _score(gt, e) for m, e in estimates.items()}).T
+    frac = float(scored_mask(gt, gt["t"].to_numpy()).mean())
+    return Analysis(ready, cal, estimates, scores, frac)
+
+
+def write_report(log_dir: str | Path, out: str | Path, timeout_s: int = 600) -> Path:
+    """Validate ``log_dir``, execute the analysis notebook on it, write ``out`` (HTML).
+
+    The log is read (and so checked, as by ``indoorloc validate``) before anything runs;
+    a bad log raises :class:`~indoorloc.logs.LogFormatError`. Figures are embedded in the
+    HTML as data URIs and the page loads nothing from the network.
+    """
+    import jupytext
+    import nbformat
+    import papermill
+    from nbconvert import HTMLExporter
+
+    log_dir = Path(log_dir).resolve()
+    read_log(log_dir)
+    out = Path(out)
+    nb = jupytext.read(NOTEBOOK)
+    with tempfile.TemporaryDirectory() as tmp:
+        src, done = Path(tmp) / "analysis.ipynb", Path(tmp) / "executed.ipynb"
+        nbformat.write(nb, src)
+        papermill.execute_notebook(
+            str(src),
+            str(done),
+            parameters={"log_dir": str(log_dir)},
+            kernel_name="python3",
+            progress_bar=False,
+            log_output=False,
+            execution_timeout=timeout_s,
+            cwd=tmp,
+        )
+        executed = nbformat.read(done, as_version=4)
+    exporter = HTMLExporter(template_name="lab", embed_images=True, exclude_input=True)
+    exporter.mathjax_url = exporter.require_js_url = ""  # nothing from a CDN
+    html, _ = exporter.from_notebook_node(executed)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_text(html, encoding="utf-8")
+    return out
