@@ -12,6 +12,12 @@ Experiment 2 (Sec. 4.9.2, Fig. 41)
     (:data:`~indoorloc.simulation.scenarios.EXP2_CORNERS`, inside 3 m x 3.5 m), on the
     pose from :data:`DRIVER` (the thesis's best method, method 2, online). Every
     method then replays the *same* log, so all are scored on the same sensor data.
+    The loop is :func:`indoorloc.navigation.run_mission`'s, with each dwell simulated
+    in one call (:func:`drive_mission`; same run, a fraction of the time). The
+    methods of :data:`THINNED` are scored a second time on the log's fixes thinned to
+    one per :data:`THIN_STEP_M` of wheel travel (:func:`thin_fixes`), as
+    ``<method>_thinned``: a proposed repair for filters that treat Northstar's slowly
+    varying bias as white noise.
 
 Both follow the thesis's order of work: calibrate first, the thesis's way
 (:func:`~indoorloc.experiments.fusion_thesis.thesis_calibration`: epsilon from ten
@@ -21,8 +27,8 @@ with :data:`PRE_STANDSTILL_S` at rest for the gyro's bias (thesis Sec. 4.3); the
 methods scored afterwards read the calibration of the whole log, as in experiment 1.
 
 Scoring (thesis Eq. 27) at each stop: ``100 |true - mean estimate| / distance
-travelled``, the distance being the true path's length up to the stop. Stops closer
-than :data:`MIN_TRAVEL_M` to the start are left out. Per seed a method gets the min,
+travelled``, the distance being the true path's length up to the stop. Stops before
+:data:`MIN_TRAVEL_M` of travel are left out. Per seed a method gets the min,
 mean and max over its stops (experiment 1: over the three lines); over seeds,
 :func:`aggregate` averages each and gives a 95 % Student-t interval for the mean.
 
@@ -60,6 +66,7 @@ __all__ = [
     "experiment1_trial",
     "experiment2_log",
     "experiment2_trial",
+    "score_log",
     "stop_statistics",
     "table3",
     "table3_configs",
@@ -132,8 +139,12 @@ def _truth_at(truth: pd.DataFrame, t_s) -> tuple[np.ndarray, np.ndarray]:
     return xy, np.interp(t, tg, path)
 
 
-def _score_log(log, stop_end_s, methods) -> dict:
-    """Every method's per-stop statistics on a calibrated log, and the true stops."""
+def score_log(log, stop_end_s, methods) -> dict:
+    """Every method's per-stop statistics on a calibrated log, and the true stops.
+
+    Returns a trial's shape: ``stops`` (end times, true x, y, distance travelled) and
+    per method the 20-sample ``mean`` and ``std`` at each stop (:func:`stop_statistics`).
+    """
     from ..fusion import localize
     from ..logs import Log
 
@@ -205,7 +216,7 @@ def experiment1_trial(
     log = run_scenario(sc, seed=seed, engine=engine)
     log = calibrated(log, thesis_calibration(log, seed))
     ends = [t + EXP1_DWELL_S for t in log.meta["source"]["arrivals_t_s"]]
-    return {"line": line, **_score_log(log, ends, methods)}
+    return {"line": line, **score_log(log, ends, methods)}
 
 
 # ------------------------------------------------------------------ experiment 2
@@ -293,7 +304,7 @@ def experiment2_log(
         sim.new_messages()  # the standstill is calibration data, not the run
         est = fusion.make(driver, calibrated(before, thesis_calibration(before, seed)))
         with warnings.catch_warnings():
-            warnings.simplefilter("ignore", RuntimeWarning)  # as in _score_log
+            warnings.simplefilter("ignore", RuntimeWarning)  # as in score_log
             drive = drive_mission(sim, est, mission)
         log = sim.to_log(
             {
@@ -325,9 +336,9 @@ def experiment2_trial(
     corners = EXP2_CORNERS[:3] if quick else EXP2_CORNERS
     dwell = 2.0 if quick else EXP2_DWELL_S
     log, drive = experiment2_log(seed, driver, corners, dwell, engine)
-    out = _score_log(log, drive["stop_end_s"], methods)
+    out = score_log(log, drive["stop_end_s"], methods)
     if thinned:
-        extra = _score_log(thin_fixes(log), drive["stop_end_s"], thinned)["methods"]
+        extra = score_log(thin_fixes(log), drive["stop_end_s"], thinned)["methods"]
         out["methods"].update({f"{m}_thinned": v for m, v in extra.items()})
     out["finished"] = bool(drive["finished"])
     out["duration_s"] = float(log.ground_truth["t"].iloc[-1])
@@ -506,7 +517,12 @@ def table3_frame(table: dict) -> pd.DataFrame:
                 th = (10.0, 10.0)
             lo, hi = e["ci95"]
             row = rows.setdefault(m, {})
-            row[(label, "thesis")] = "" if th is None else f"{th[0]:g} - {th[1]:g}"
+            if th is None:
+                row[(label, "thesis")] = ""
+            else:
+                row[(label, "thesis")] = (
+                    f"{th[0]:g}" if th[0] == th[1] else f"{th[0]:g} - {th[1]:g}"
+                )
             row[(label, "ours: min - max")] = f"{e['min']:.1f} - {e['max']:.1f}"
             ci = "" if lo is None else f" [{lo:.2f}, {hi:.2f}]"
             row[(label, "ours: mean [95 % CI]")] = f"{e['mean']:.2f}{ci}"
@@ -567,7 +583,7 @@ def animated_estimates(log, methods=ANIMATED) -> dict:
     from ..fusion import localize
 
     with warnings.catch_warnings():
-        warnings.simplefilter("ignore", RuntimeWarning)  # as in _score_log
+        warnings.simplefilter("ignore", RuntimeWarning)  # as in score_log
         return {m: localize(log, m) for m in methods}
 
 
