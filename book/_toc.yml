@@ -13,6 +13,7 @@ parts:
       - file: notebooks/northstar_fusion
       - file: notebooks/consistent_filter
       - file: notebooks/navigation
+      - file: notebooks/experiments
   - caption: Teaching
     chapters:
       - file: book/instructors_guide
