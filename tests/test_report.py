@@ -1,0 +1,198 @@
+"""``indoorloc report``, the analysis shared with the "Real robots" chapter, and the
+calibration of commanded velocities from landmark sightings."""
+
+from __future__ import annotations
+
+import itertools
+import math
+import re
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+from hypothesis import given
+from hypothesis import strategies as st
+
+from indoorloc.evaluation import associate, evaluate
+from indoorloc.fusion import localize, make
+from indoorloc.fusion.ekf import apply_command_calibration, calibrate_commands
+from indoorloc.geometry import wrap_angle
+from indoorloc.logs import Log, read_log
+from indoorloc.report import (
+    JUMP_MARGIN_S,
+    JUMP_MERGE_S,
+    applicable_methods,
+    jump_spans,
+    scored_mask,
+    scored_rpe,
+)
+
+ROOT = Path(__file__).resolve().parents[1]
+SAMPLE = ROOT / "data" / "demo_pybullet_seed0"
+
+
+def test_report_on_the_sample_log_is_one_self_contained_page(tmp_path):
+    out = tmp_path / "r" / "report.html"
+    run = subprocess.run(
+        [sys.executable, "-m", "indoorloc", "report", str(SAMPLE), "--out", str(out)],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert run.returncode == 0, run.stderr
+    html = out.read_text(encoding="utf-8")
+    # trajectories, errors against the reference, NEES/NIS: three embedded figures
+    assert len(re.findall(r'src="data:image/png;base64,', html)) >= 3
+    assert not re.search(r'<script[^>]+src="https?:', html)  # nothing from the network
+    # no warning, no traceback (the stylesheet names the class; an output carries it quoted)
+    assert 'data-mime-type="application/vnd.jupyter.stderr"' not in html
+    for name in ("odometry", "gyrodometry", "method2", "ekf", "ekf_coloured"):
+        assert re.search(rf"\b{name}\b", html)
+    assert "ate_rmse_m" in html
+
+
+def test_report_refuses_a_bad_log_with_the_validators_message(tmp_path, cli):
+    bad = tmp_path / "bad"
+    bad.mkdir()
+    for f in SAMPLE.iterdir():
+        (bad / f.name).write_bytes(f.read_bytes())
+    lines = (bad / "gyro.csv").read_text().splitlines()
+    lines[5] = lines[5].split(",")[0] + ",nan"
+    (bad / "gyro.csv").write_text("\n".join(lines) + "\n")
+    code, _, err = cli("report", bad, "--out", tmp_path / "x.html")
+    assert code == 2
+    assert "gyro.csv:6: omega_z" in err
+    assert not (tmp_path / "x.html").exists()
+
+
+def test_applicable_methods_follow_the_streams():
+    log = read_log(SAMPLE)
+    names = applicable_methods(log)
+    assert {"odometry", "gyrodometry", "method1", "method2", "ekf", "ekf_coloured"} <= set(names)
+    assert "ekf_filterpy" not in names  # the same filter as ekf
+    no_beacon = Log(log.meta, {k: v for k, v in log.streams.items() if k != "beacon"})
+    names = applicable_methods(no_beacon)
+    assert "gyrodometry" in names and "method1" not in names and "ekf_coloured" not in names
+    wheels_only = Log(log.meta, {"wheels": log.wheels})
+    assert "gyrodometry" not in applicable_methods(wheels_only)
+    assert applicable_methods(Log(log.meta, {"gyro": log.gyro})) == []
+
+
+@given(st.lists(st.floats(0.0, 1000.0), min_size=1, max_size=12))
+def test_jump_spans_cover_every_jump_and_merge_close_ones(times):
+    spans = jump_spans(np.array(times))
+    for t in times:
+        assert any(lo <= t <= hi for lo, hi in spans)
+    for (_, hi), (lo, _) in itertools.pairwise(spans):
+        assert lo - hi >= JUMP_MERGE_S  # separate spans are far apart
+    gt = pd.DataFrame({"t": np.sort(times), "jump": 1})
+    mask = scored_mask(gt, np.array(times))
+    assert not mask.any()  # a jump's own time is never scored
+
+
+def test_scored_mask_leaves_out_a_span_and_its_margins():
+    gt = pd.DataFrame({"t": np.arange(0.0, 400.0, 0.5), "jump": 0})
+    gt.loc[gt["t"].isin([100.0, 130.0, 300.0]), "jump"] = 1
+    t = np.array([90.0, 94.0, 96.0, 115.0, 134.0, 136.0, 294.0, 296.0, 304.0, 306.0])
+    keep = scored_mask(gt, t)
+    assert keep.tolist() == [True, True, False, False, False, True, True, False, False, True]
+    assert JUMP_MARGIN_S == 5.0
+    assert scored_mask(gt.drop(columns="jump"), t).all()
+
+
+def test_scored_rpe_never_pairs_across_a_left_out_span():
+    """A reference that jumps 5 m inside a left-out span adds nothing to the RPE."""
+    t = np.arange(0.0, 100.0, 0.1)
+    truth = pd.DataFrame({"t": t, "x": 0.2 * t, "y": 0.0, "theta": 0.0, "jump": 0})
+    truth.loc[(t > 40) & (t < 60), "x"] += 5.0
+    truth.loc[(t > 40) & (t < 60), "jump"] = 1
+    est = pd.DataFrame({"t": t, "x": 0.2 * t, "y": 0.0, "theta": 0.0})
+    a = associate(truth, est)
+    r = scored_rpe(a, scored_mask(truth, a.t_s), delta_s=1.0)
+    assert r["trans_rmse_m"] < 1e-12 and r["pairs"] > 600
+
+
+# --- commanded velocities: delay and scales from the landmark sightings alone ----------
+DELAY_S, KV, KW = 0.2, 0.9, 0.85
+
+
+def command_log(seed: int, range_scale: float = 1.0) -> Log:
+    """A robot whose motion lags its commands by DELAY_S and falls short of them by KV,
+    KW, seen by a forward camera (5 Hz, 60 deg each side, up to 5 m) among 12 posts on a
+    circle; whoever drives steers it back when it strays 3 m from the middle."""
+    rng = np.random.default_rng(seed)
+    dt = 0.02
+    t = np.arange(0.0, 300.0, dt)
+    # teleoperation: a new command every 2 s, held (steps make the delay visible)
+    held = (t // 2.0).astype(int)
+    v_cmd = rng.uniform(0.05, 0.35, held[-1] + 1)[held]
+    w_cmd = rng.uniform(-0.4, 0.4, held[-1] + 1)[held]
+    lag = round(DELAY_S / dt)
+    x, y, th = np.zeros(len(t)), np.zeros(len(t)), np.zeros(len(t))
+    for k in range(len(t) - 1):
+        if k >= lag:  # the motion follows the command of DELAY_S ago, scaled
+            j = k - lag
+            to_home = wrap_angle(math.atan2(-y[j], -x[j]) - th[j])
+            if math.hypot(x[j], y[j]) > 3.0:  # the operator steers back into the room
+                w_cmd[j] = float(np.clip(to_home, -0.6, 0.6))
+            v, w = KV * v_cmd[j], KW * w_cmd[j]
+        else:
+            v = w = 0.0
+        x[k + 1] = x[k] + v * math.cos(th[k]) * dt
+        y[k + 1] = y[k] + v * math.sin(th[k]) * dt
+        th[k + 1] = th[k] + w * dt
+    ang = np.linspace(0, 2 * np.pi, 12, endpoint=False)
+    lms = pd.DataFrame(
+        {"landmark_id": np.arange(6, 18), "x": 4.5 * np.cos(ang), "y": 4.5 * np.sin(ang)}
+    )
+    lx, ly = lms["x"].to_numpy(), lms["y"].to_numpy()
+    rows = []
+    for k in range(0, len(t), 10):
+        dx, dy = lx - x[k], ly - y[k]
+        r, b = np.hypot(dx, dy), wrap_angle(np.arctan2(dy, dx) - th[k])
+        for i in np.flatnonzero((r < 5.0) & (np.abs(b) < math.radians(60))):
+            rows.append(
+                (
+                    t[k],
+                    6 + int(i),
+                    range_scale * r[i] * (1 + 0.01 * rng.normal()),
+                    b[i] + math.radians(0.5) * rng.normal(),
+                )
+            )
+    obs = pd.DataFrame(rows, columns=["t", "landmark_id", "range", "bearing"])
+    streams = {
+        "odometry": pd.DataFrame({"t": t, "v": v_cmd, "omega": w_cmd}),
+        "landmark_obs": obs,
+        "landmarks": lms,
+        "ground_truth": pd.DataFrame({"t": t, "x": x, "y": y, "theta": wrap_angle(th)}),
+    }
+    return Log({"source": {"odometry_is_commands": True}}, streams)
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_command_calibration_recovers_delay_and_scales(seed):
+    cal = calibrate_commands(command_log(seed))
+    assert abs(cal.delay_s - DELAY_S) <= 0.03  # the grid is 10 ms
+    assert abs(cal.v_scale - KV) < 0.03
+    assert abs(cal.omega_scale - KW) < 0.02
+    fixed = apply_command_calibration(command_log(seed), cal)
+    assert fixed.meta["command_calibration"]["delay_s"] == cal.delay_s
+
+
+def test_scale_ekf_learns_the_odometry_and_range_scales():
+    """Uncalibrated commands and a camera that reads 3 % short: ekf_scale finds all three
+    scales and beats the plain EKF. The motion here has no noise beyond the scales, so the
+    command noise of EKFParams makes the filter cautious: never overconfident."""
+    log = command_log(2, range_scale=0.97)
+    est = make("ekf_scale", log)
+    track = localize(log, est)
+    kv, kw = est.odometry_scales
+    assert abs(kv - KV) < 0.03 and abs(kw - KW) < 0.03
+    assert abs(est.range_scale - 0.97) < 0.01
+    scale = evaluate(log.ground_truth, track)
+    plain = evaluate(log.ground_truth, localize(log, "ekf"))
+    assert scale["ate_rmse_m"] < plain["ate_rmse_m"]
+    assert scale["nees_mean"] < 3.0
