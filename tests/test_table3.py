@@ -166,3 +166,15 @@ def test_thin_fixes_keeps_one_fix_per_step_of_wheel_travel():
     assert 2.0 < moving[0] <= 2.65 and moving[-1] < 6.2
     with pytest.raises(ValueError, match="step_m"):
         t3.thin_fixes(log, step_m=0.0)
+
+
+def test_repair_study_separates_the_bias_model_from_the_thinning():
+    log, drive = t3.experiment2_log(trial_seeds(0, 1)[0], corners=((0, 0), (0, 1.0)), dwell_s=2.0)
+    study = t3.repair_study(log, drive["stop_end_s"], methods=("ekf", "method2"))
+    assert list(study.columns) == ["all fixes", "one per 5 cm of travel"]
+    # the first column is the trial's own score: the same Eq. 27 means over the same stops
+    f = t3.eq27_per_stop(t3.score_log(log, drive["stop_end_s"], ["ekf"]), "ekf")
+    assert study.loc["ekf", "all fixes"] == pytest.approx(
+        f.loc[f["travelled_m"] >= t3.MIN_TRAVEL_M, "error_pct"].mean(), rel=1e-12
+    )
+    assert study.loc["ekf", "one per 5 cm of travel"] != study.loc["ekf", "all fixes"]

@@ -66,6 +66,7 @@ __all__ = [
     "experiment1_trial",
     "experiment2_log",
     "experiment2_trial",
+    "repair_study",
     "score_log",
     "stop_statistics",
     "table3",
@@ -383,6 +384,21 @@ def table3_configs(
     return exp2 + exp1
 
 
+def repair_study(log, stop_end_s, methods=("ekf", "ekf_coloured", "method2")) -> pd.DataFrame:
+    """Mean Eq. 27 error (%) of ``methods`` on ``log`` with every fix and with thinned fixes.
+
+    Separates the two parts of the repair for a filter that treats Northstar's bias as
+    white noise: a model of the bias (``ekf_coloured``) and fewer copies of it
+    (:func:`thin_fixes`). Columns "all fixes" and "one per THIN_STEP_M of travel".
+    """
+    cols = {"all fixes": log, f"one per {100 * THIN_STEP_M:g} cm of travel": thin_fixes(log)}
+    out = {}
+    for col, lg in cols.items():
+        trial = score_log(lg, stop_end_s, methods)
+        out[col] = {m: _per_seed([trial], m)["mean"] for m in methods}
+    return pd.DataFrame(out)
+
+
 # ------------------------------------------------------------------ scoring
 def eq27_per_stop(trial: dict, method: str) -> pd.DataFrame:
     """Thesis Eq. 27 at every stop of a trial (all stops, before :data:`MIN_TRAVEL_M`).
@@ -632,7 +648,8 @@ def animate_experiment2(log, estimates: dict, n_frames: int = 120, dpi: int = 60
         e_t = est["t"].to_numpy(dtype=float)
         artists.append((est, e_t, dot, nose, ell))
     label = ax.text(0.02, 0.97, "", transform=ax.transAxes, va="top", fontsize=8)
-    ax.legend(loc="upper right", fontsize=7, framealpha=0.8)
+    dots = [a[2] for a in artists]
+    ax.legend(handles=[trail, *dots], loc="upper right", fontsize=7, framealpha=0.8)
     fig.tight_layout()
 
     def draw(k):
