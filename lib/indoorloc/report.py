@@ -37,6 +37,8 @@ __all__ = [
     "Analysis",
     "analyse",
     "applicable_methods",
+    "plot_errors",
+    "plot_trajectories",
     "prepare",
     "scored_mask",
     "scored_rpe",
@@ -230,3 +232,26 @@ def write_report(log_dir: str | Path, out: str | Path, timeout_s: int = 600) -> 
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(html, encoding="utf-8")
     return out
+
+
+def plot_trajectories(ax, result: Analysis, title: str = "") -> None:
+    """Reference (grey) and every estimate of ``result`` on ``ax``, metres, equal axes."""
+    gt = result.log.ground_truth
+    if gt is not None:
+        ax.plot(gt["x"], gt["y"], "k-", lw=2.5, alpha=0.35, label="reference")
+    for name, est in result.estimates.items():
+        ax.plot(est["x"], est["y"], lw=0.9, label=name)
+    ax.set(xlabel="x (m)", ylabel="y (m)", title=title)
+    ax.set_aspect("equal", adjustable="datalim")
+    ax.legend(fontsize=7)
+
+
+def plot_errors(ax, result: Analysis, title: str = "") -> None:
+    """Position error of every estimate against time (scored rows only), log scale."""
+    gt = result.log.ground_truth
+    for name, est in result.estimates.items():
+        a = associate(gt, est)
+        err = np.where(scored_mask(gt, a.t_s), a.position_error_m, np.nan)
+        ax.plot(a.t_s - a.t_s[0], err, lw=0.7, label=name)
+    ax.set(xlabel="time (s)", ylabel="position error (m)", yscale="log", title=title)
+    ax.legend(fontsize=7)
