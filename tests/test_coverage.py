@@ -91,3 +91,17 @@ def test_largest_spacing_stops_at_the_first_failure():
     )
     assert cv.largest_spacing(study, budget_m=0.1) == {"northstar": 2.0, "ekf": 4.0}
     assert cv.largest_spacing(study, budget_m=0.001) == {"northstar": None, "ekf": None}
+
+
+def test_registered_experiment_is_json_with_no_infinities(tmp_path, monkeypatch):
+    import json
+
+    from indoorloc import experiments
+
+    monkeypatch.setenv("INDOORLOC_CACHE_DIR", str(tmp_path))
+    out = experiments.run("coverage", quick=True)
+    text = json.dumps(out, allow_nan=False)  # JSON has no inf: a gap is null
+    assert json.loads(text)["budget_m"] == cv.BUDGET_M
+    spacing = out["largest_spacing_m"]
+    # quick tries 2 m and 6 m: the EKF never allows less than Northstar alone
+    assert spacing["ekf"] is not None and spacing["ekf"] >= (spacing["northstar"] or 0.0)
