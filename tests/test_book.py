@@ -51,14 +51,17 @@ def _require(condition: bool, why: str) -> None:
 @pytest.fixture(scope="module")
 def site():
     _require((HTML / "index.html").exists(), "book not built (run `make book`)")
-    handler = functools.partial(http.server.SimpleHTTPRequestHandler, directory=str(HTML))
+    class Handler(http.server.SimpleHTTPRequestHandler):
+        def log_message(self, *args):  # keep the test output clean
+            pass
+
+    handler = functools.partial(Handler, directory=str(HTML))
 
     class Quiet(http.server.ThreadingHTTPServer):
         def handle_error(self, request, client_address):  # browsers drop connections
             pass
 
     server = Quiet(("127.0.0.1", 0), handler)
-    handler.log_message = lambda *a, **k: None
     thread = threading.Thread(target=server.serve_forever, daemon=True)
     thread.start()
     yield f"http://127.0.0.1:{server.server_address[1]}"
@@ -126,7 +129,8 @@ def test_page(site, browser, file):
     h1 = browser.execute_script(
         "const h = document.querySelector('article h1'); return h ? h.innerText : ''"
     )
-    assert source_title(file) in h1.replace("#", "").strip()
+    # Sphinx typesets quotes ("Instructor's" -> "Instructor’s") and numbers chapters.
+    assert source_title(file) in h1.replace("#", "").replace("\u2019", "'").strip()
     images = browser.execute_script(IMAGES)
     broken = [src for src, ok in images if not ok]
     assert not broken, f"images that did not load: {broken}"
