@@ -178,3 +178,13 @@ def test_repair_study_separates_the_bias_model_from_the_thinning():
         f.loc[f["travelled_m"] >= t3.MIN_TRAVEL_M, "error_pct"].mean(), rel=1e-12
     )
     assert study.loc["ekf", "one per 5 cm of travel"] != study.loc["ekf", "all fixes"]
+
+
+def test_error_by_mark_takes_the_median_over_seeds_at_each_mark():
+    trials = [
+        _trial([[1.0, 0.0], [2.0, 0.0]], [1.0, 2.0], [[1.0, e], [2.0, 2 * e]])
+        for e in (0.01, 0.02, 0.09)
+    ]
+    marks = t3.error_by_mark(trials, "m")
+    assert marks["from_origin_m"].tolist() == pytest.approx([1.0, 2.0])
+    assert marks["error_m"].tolist() == pytest.approx([0.02, 0.04])

@@ -63,6 +63,7 @@ __all__ = [
     "displacement",
     "drive_mission",
     "eq27_per_stop",
+    "error_by_mark",
     "experiment1_trial",
     "experiment2_log",
     "experiment2_trial",
@@ -422,6 +423,26 @@ def eq27_per_stop(trial: dict, method: str) -> pd.DataFrame:
             "error_pct": pct,
         }
     )
+
+
+def error_by_mark(trials: list[dict], method: str) -> pd.DataFrame:
+    """Median over trials of a method's position error at each mark of experiment 1.
+
+    Trials of the same line share their marks (stop k of every seed is the same ruled
+    mark); returns one row per (line, stop): the mark's mean distance from the origin
+    (m) and the median error (m), sorted by distance.
+    """
+    per = pd.concat(
+        [
+            eq27_per_stop(r, method).assign(line=r["line"], stop=np.arange(len(r["stops"]["t_s"])))
+            for r in trials
+        ]
+    )
+    g = per.groupby(["line", "stop"])
+    out = pd.DataFrame(
+        {"from_origin_m": g["from_origin_m"].mean(), "error_m": g["error_m"].median()}
+    )
+    return out.sort_values("from_origin_m").reset_index()
 
 
 def _per_seed(trials: list[dict], method: str, where=None) -> dict | None:
