@@ -19,6 +19,7 @@ from hypothesis import strategies as st
 from indoorloc.evaluation import associate, evaluate
 from indoorloc.fusion import localize, make
 from indoorloc.fusion.ekf import apply_command_calibration, calibrate_commands
+from indoorloc.fusion.smoother import smooth
 from indoorloc.geometry import wrap_angle
 from indoorloc.logs import Log, read_log
 from indoorloc.report import (
@@ -196,3 +197,29 @@ def test_scale_ekf_learns_the_odometry_and_range_scales():
     plain = evaluate(log.ground_truth, localize(log, "ekf"))
     assert scale["ate_rmse_m"] < plain["ate_rmse_m"]
     assert scale["nees_mean"] < 3.0
+
+
+def test_smoother_closes_a_gap_in_the_sightings_from_both_ends():
+    """No sighting for 60 s: the online filter drifts through the gap, the RTS smoother
+    pulls the gap's poses back from the sightings after it; at the last instant the two
+    agree exactly (the smoother starts from the filter's final estimate)."""
+    log = command_log(3)
+    obs = log.landmark_obs
+    gap = (obs["t"] > 100.0) & (obs["t"] < 160.0)
+    log = Log(log.meta, {**log.streams, "landmark_obs": obs[~gap]})
+    online = localize(log, "ekf_scale")
+    smoothed = smooth(log, "ekf_scale")
+    assert (
+        np.abs(smoothed.iloc[-1][["x", "y", "theta"]] - online.iloc[-1][["x", "y", "theta"]]).max()
+        < 1e-9
+    )
+    a_on, a_sm = associate(log.ground_truth, online), associate(log.ground_truth, smoothed)
+    in_gap = lambda a: (a.t_s > 110.0) & (a.t_s < 150.0)  # noqa: E731
+    e_on = np.sqrt(np.mean(a_on.position_error_m[in_gap(a_on)] ** 2))
+    e_sm = np.sqrt(np.mean(a_sm.position_error_m[in_gap(a_sm)] ** 2))
+    assert e_sm < 0.5 * e_on
+    # the smoothed covariance is smaller than the filtered one, never larger
+    assert (
+        smoothed["cov_xx"].to_numpy()[:-1]
+        <= online.set_index("t").loc[smoothed["t"].to_numpy()[:-1], "cov_xx"].to_numpy() + 1e-12
+    ).all()

@@ -8,8 +8,8 @@ What the "Real robots" chapter and ``indoorloc report`` share:
 * :func:`scored_mask`: which reference rows to score, leaving out the spans around the
   jumps an importer flagged (``ground_truth.csv`` column ``jump``: a SLAM reference that
   relocalises is wrong there, not the estimate);
-* :func:`analyse`: run the methods and score them (ATE, RPE over 1 s, error % of
-  distance, NEES; :mod:`indoorloc.evaluation`).
+* :func:`analyse`: run the methods online (and the best filter offline, smoothed) and
+  score them (ATE, RPE over 1 s, error % of distance, NEES; :mod:`indoorloc.evaluation`).
 
 :func:`write_report` executes the analysis notebook (``reports/analysis.md``, shipped with
 the package) on a log with papermill and writes it as one self-contained HTML file.
@@ -28,12 +28,14 @@ import pandas as pd
 from . import fusion
 from .evaluation import Association, associate, evaluate, nees, rpe
 from .fusion.ekf import apply_command_calibration, calibrate_commands
+from .fusion.smoother import smooth
 from .logs import Log, read_log
 
 __all__ = [
     "JUMP_MARGIN_S",
     "JUMP_MERGE_S",
     "NOTEBOOK",
+    "SMOOTHED",
     "Analysis",
     "analyse",
     "applicable_methods",
@@ -183,11 +185,22 @@ def _score(gt: pd.DataFrame, est: pd.DataFrame) -> dict:
     }
 
 
-def analyse(log: Log, methods: list[str] | None = None) -> Analysis:
-    """Prepare ``log``, run ``methods`` (default: every applicable one) and score them."""
+SMOOTHED = ("ekf_scale",)
+"""Filters also run offline through the RTS smoother (:mod:`indoorloc.fusion.smoother`);
+their smoothed track is named ``<method>+rts``."""
+
+
+def analyse(
+    log: Log, methods: list[str] | None = None, smoothed: tuple[str, ...] = SMOOTHED
+) -> Analysis:
+    """Prepare ``log``, run ``methods`` (default: every applicable one) online, and the
+    ``smoothed`` ones among them offline too; score them all."""
     ready, cal = prepare(log)
     names = applicable_methods(ready) if methods is None else methods
     estimates = {m: fusion.localize(ready, m) for m in names}
+    for m in smoothed:
+        if m in names:
+            estimates[f"{m}+rts"] = smooth(ready, m)
     gt = ready.ground_truth
     if gt is None:
         return Analysis(ready, cal, estimates, None, math.nan)

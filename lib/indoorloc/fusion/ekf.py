@@ -197,6 +197,11 @@ class EKFParams:
     ``[sensors.<beacon>.params] latency_s`` from meta.toml, else 0."""
     use_beacon_heading: bool = True
     """False: beacon fixes update position only (used to calibrate a mounting yaw)."""
+    fix_var_factor: float = 1.0
+    """Multiplies the variance of every absolute update (beacon fix, landmark sighting).
+    1 for a sensor whose errors are independent from one reading to the next (the
+    simulator's); more for a real one whose successive readings share their error, which
+    a filter that takes them as independent would overweight (:data:`SCALE_EKF_PARAMS`)."""
     command_travel_var_m2_per_m: float = 4e-3
     """Along-track variance per metre when the odometry holds velocity COMMANDS
     (``[source] odometry_is_commands``): a command is not a measurement of the motion
@@ -616,6 +621,7 @@ class EKF(Estimator):
         else:
             sxy, sth = p.beacon.std(px, py)
             R = _diag3(sxy * sxy, sxy * sxy, sth * sth)
+        R = R * p.fix_var_factor
         zx, zy, dth = self._delayed_fix_shift(t_s, float(d["x"]), float(d["y"]), pth)
         r_th, ambiguous = self._heading_residual(float(d["theta"]), pth - dth, R[2, 2])
         if ambiguous or not p.use_beacon_heading:
@@ -718,7 +724,7 @@ class EKF(Estimator):
             return False  # on the landmark: its bearing is undefined
         (r, bearing), H = self._landmark_prediction(lm)
         sr = max(p.landmark_range_std_m, p.landmark_range_rel * float(d["range"]))
-        R = np.array([[sr * sr, 0.0], [0.0, p.landmark_bearing_std_rad**2]])
+        R = p.fix_var_factor * np.array([[sr * sr, 0.0], [0.0, p.landmark_bearing_std_rad**2]])
         innov = np.array([float(d["range"]) - r, _wrap(float(d["bearing"]) - bearing)])
         return self._update(t_s, "landmark_obs", innov, H, R)
 
@@ -1157,12 +1163,15 @@ class OdometryScaleParams:
     a landmark's apparent size errs in proportion if its focal length is off (5 %)."""
 
 
-SCALE_EKF_PARAMS = replace(EKFParams(), landmark_range_rel=0.08)
-""":class:`ScaleEKF`'s settings: :class:`EKFParams` with a real camera's range noise. One
-MRCLAM range reading errs by 4 % against Vicon (Leung et al. 2011), but successive
-sightings of one landmark share their error (correlation 0.95 within 1 s): a filter
-that takes them as independent is told twice that spread (a run of sightings is worth
-a few). The simulator's landmark sensor has white errors and keeps the 2 % default."""
+SCALE_EKF_PARAMS = replace(EKFParams(), landmark_range_rel=0.04, fix_var_factor=4.0)
+""":class:`ScaleEKF`'s settings: :class:`EKFParams` with real sensors' errors. One MRCLAM
+range reading errs by 4 % of the range against Vicon (Leung et al. 2011); successive
+readings share their error: the relative range errors of two sightings of one landmark
+within 1 s correlate at 0.95 (MRCLAM, against Vicon), the position errors of two
+fiducial fixes from one marker at 0.5-0.8 (ENMT482, against its SLAM pose). A filter
+that takes such readings as independent overweights them, so it is told four times their
+variance (twice the spread: a run of sightings is worth a few). The simulator's sensors
+have independent errors and keep the defaults."""
 
 
 @register_method("ekf_scale")
