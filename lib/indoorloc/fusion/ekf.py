@@ -34,6 +34,13 @@ epsilon, gyro bias and scale) is applied to the inputs. An unknown mounting yaw 
 by :func:`calibrate_mount_yaw` (a calibration step) or carried as a state by
 :class:`ColouredBeaconEKF`, which also models Northstar's slowly varying errors.
 
+Real logs (the "Real robots" chapter): odometry that holds velocity *commands* (``[source]
+odometry_is_commands``) gets the looser ``command_*`` motion noise; their delay and scales
+are estimated from the log's landmark sightings by :func:`calibrate_commands` (a
+calibration step) and, over the run, as states of :class:`ScaleEKF`, which also carries
+the camera's range scale. Sensors whose successive readings share their error are
+weighed by ``fix_var_factor`` (:data:`SCALE_EKF_PARAMS`).
+
 The hot path (prediction, zero-rate update) is written in plain floats on the ten
 distinct entries of P: numpy's per-call overhead (~1 us) would cost more than the whole
 4x4 arithmetic. :class:`FilterpyEKF` runs the same equations through
