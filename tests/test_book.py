@@ -51,6 +51,7 @@ def _require(condition: bool, why: str) -> None:
 @pytest.fixture(scope="module")
 def site():
     _require((HTML / "index.html").exists(), "book not built (run `make book`)")
+
     class Handler(http.server.SimpleHTTPRequestHandler):
         def log_message(self, *args):  # keep the test output clean
             pass
