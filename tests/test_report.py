@@ -27,6 +27,7 @@ from indoorloc.report import (
     JUMP_MERGE_S,
     applicable_methods,
     jump_spans,
+    reference_std_m,
     scored_mask,
     scored_rpe,
 )
@@ -223,3 +224,22 @@ def test_smoother_closes_a_gap_in_the_sightings_from_both_ends():
         smoothed["cov_xx"].to_numpy()[:-1]
         <= online.set_index("t").loc[smoothed["t"].to_numpy()[:-1], "cov_xx"].to_numpy() + 1e-12
     ).all()
+
+
+def test_reference_std_recovers_the_error_of_a_noisy_reference():
+    """Estimate errs by N(0, 5 cm) per axis and says so; the reference errs by 10 cm more:
+    the NEES averages 3 only once 10 cm per axis is granted to the reference."""
+    rng = np.random.default_rng(5)
+    n = 20000
+    t = np.arange(n) * 0.05
+    truth = np.column_stack([0.1 * t, np.sin(0.01 * t), np.zeros(n)])
+    ref = truth + np.column_stack([rng.normal(0, 0.1, (n, 2)), np.zeros(n)])
+    est = truth + np.column_stack([rng.normal(0, 0.05, (n, 2)), rng.normal(0, 0.01, n)])
+    gt = pd.DataFrame({"t": t, "x": ref[:, 0], "y": ref[:, 1], "theta": ref[:, 2]})
+    e = pd.DataFrame({"t": t, "x": est[:, 0], "y": est[:, 1], "theta": est[:, 2]})
+    e["cov_xx"] = e["cov_yy"] = 0.05**2
+    e["cov_xy"] = e["cov_xt"] = e["cov_yt"] = 0.0
+    e["cov_tt"] = 0.01**2
+    assert abs(reference_std_m(gt, e) - 0.1) < 0.005
+    # an exact reference: the NEES is 3 already (to its sampling error), nothing to grant
+    assert reference_std_m(gt.assign(x=truth[:, 0], y=truth[:, 1]), e) < 0.01

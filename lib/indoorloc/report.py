@@ -42,6 +42,7 @@ __all__ = [
     "plot_errors",
     "plot_trajectories",
     "prepare",
+    "reference_std_m",
     "scored_mask",
     "scored_rpe",
     "write_report",
@@ -245,6 +246,35 @@ def write_report(log_dir: str | Path, out: str | Path, timeout_s: int = 600) -> 
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(html, encoding="utf-8")
     return out
+
+
+def reference_std_m(ground_truth: pd.DataFrame, estimate: pd.DataFrame, dof: int = 3) -> float:
+    """Position error std (m, per axis) a reference would need for the NEES to average ``dof``.
+
+    Against a reference that errs itself (a SLAM pose), a NEES above 3 blames the filter
+    for the reference's error too. Adding ``s^2`` to the estimate's x and y variances and
+    solving for the mean NEES (scored rows) to equal ``dof`` says how large that error
+    would have to be; NaN when even the heading alone exceeds it, 0 when none is needed.
+    """
+    from scipy.optimize import brentq
+
+    a = associate(ground_truth, estimate)
+    ok = np.isfinite(a.cov).all(axis=(1, 2)) & scored_mask(ground_truth, a.t_s)
+    e = np.column_stack([a.estimate[:, :2] - a.truth[:, :2], a.heading_error_rad])[ok]
+    P = a.cov[ok]
+
+    def excess(s: float) -> float:
+        Q = P.copy()
+        Q[:, 0, 0] += s * s
+        Q[:, 1, 1] += s * s
+        return float(np.mean(np.einsum("ni,ni->n", e, np.linalg.solve(Q, e[..., None])[..., 0])))
+
+    if excess(0.0) <= dof:
+        return 0.0
+    hi = 10.0 * float(np.sqrt(np.mean(e[:, :2] ** 2)))
+    if excess(hi) > dof:
+        return math.nan
+    return float(brentq(lambda s: excess(s) - dof, 0.0, hi, xtol=1e-4))
 
 
 def plot_trajectories(ax, result: Analysis, title: str = "") -> None:
