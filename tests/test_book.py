@@ -122,6 +122,13 @@ def test_page(site, browser, file):
         assert status == "ok", f"MathJax did not load: {status}"
         typeset = browser.execute_script("return document.querySelectorAll('mjx-container').length")
         assert typeset >= math_nodes * 0.9, f"{typeset} of {math_nodes} math nodes typeset"
+    merrors = browser.execute_script("return document.querySelectorAll('mjx-merror').length")
+    assert merrors == 0, f"{merrors} formulas MathJax could not typeset"
+    raw = browser.execute_script(
+        "return Array.from(document.querySelectorAll('mjx-container'))"
+        ".map(e => e.textContent).filter(t => t.includes('\\\\'))"
+    )
+    assert not raw, f"formulas with a raw backslash in their output: {raw[:3]}"
     article = browser.execute_script(
         "return (document.querySelector('article') || document.body).innerText"
     )
