@@ -11,6 +11,7 @@ from synthetic import SyntheticRun, make_log
 
 from indoorloc.cli.main import main
 from indoorloc.evaluation import evaluate
+from indoorloc.experiments.fusion_thesis import THESIS_METHODS
 from indoorloc.fusion import localize
 from indoorloc.fusion.base import COV_COLUMNS
 from indoorloc.logs import read_log, write_log
@@ -58,15 +59,7 @@ def test_evaluate_json_has_exactly_the_issue_keys(logdir, tmp_path, capsys):
 def test_list_names_every_thesis_method(capsys):
     assert main(["localize", "--list"]) == 0
     names = {line.split()[0] for line in capsys.readouterr().out.splitlines()}
-    assert names >= {
-        "odometry",
-        "calibrated_odometry",
-        "gyrodometry",
-        "gyrodometry_switching",
-        "northstar",
-        "method1",
-        "method2",
-    }
+    assert names >= set(THESIS_METHODS)
 
 
 def test_errors_are_messages_not_tracebacks(logdir, tmp_path, capsys):

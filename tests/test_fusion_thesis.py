@@ -14,6 +14,7 @@ from hypothesis import strategies as st
 from synthetic import SyntheticRun, make_log, pose_error, truth
 
 from indoorloc.experiments.fusion_thesis import (
+    THESIS_METHODS,
     gyro_bias_calibration,
     thesis_calibration,
     with_wheel_slip,
@@ -28,16 +29,6 @@ from indoorloc.fusion.gyrodometry import (
 )
 from indoorloc.fusion.odometry import Calibration
 from indoorloc.logs import Log, Message
-
-THESIS_METHODS = (
-    "odometry",
-    "calibrated_odometry",
-    "gyrodometry",
-    "gyrodometry_switching",
-    "northstar",
-    "method1",
-    "method2",
-)
 
 # one left loop (four quarter turns): a wheelbase error shows as 3 % of 2 pi in heading
 LOOP = tuple(seg for _ in range(4) for seg in ((0.2, 0.0, 5.0), (0.1, math.pi / 2 / 5.0, 5.0)))
