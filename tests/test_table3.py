@@ -142,41 +142,21 @@ def test_unknown_experiment_is_a_clear_error():
         t3.table3_trial("experiment3", 0)
 
 
-def test_thin_fixes_keeps_one_fix_per_step_of_wheel_travel():
-    # 10 Hz wheels and fixes: 2 s still, 4 s at 0.1 m/s (one tick ~ 1/metres_per_tick),
-    # then still again. Every 5 cm of travel keeps a fix; a stop keeps only its first.
-    from indoorloc.logs import Log
-    from indoorloc.robot import PIONEER_3DX
-
-    t = np.round(np.arange(0.0, 8.0, 0.1), 10)
-    speed = np.where((t >= 2.0) & (t < 6.0), 0.1, 0.0)
-    travel = np.concatenate([[0.0], np.cumsum(speed[:-1] * 0.1)])
-    ticks = np.round(travel / PIONEER_3DX.metres_per_tick).astype(int)
-    wheels = pd.DataFrame({"t": t, "ticks_left": ticks, "ticks_right": ticks})
-    beacon = _frame(t + 0.05, np.zeros(t.size))
-    log = Log({"robot": PIONEER_3DX.to_dict()}, {"wheels": wheels, "beacon": beacon})
-    kept = t3.thin_fixes(log, step_m=0.05).beacon["t"].to_numpy()
-    assert kept[0] == pytest.approx(0.05)  # the first stop's first fix
-    moving = kept[1:]
-    # 0.4 m of travel in 5 cm steps: a fix every 0.5 s of driving, or one 0.1 s frame
-    # later when the step is reached between frames (so 7 or 8 of them); none once still
-    assert 7 <= len(moving) <= 8
-    gaps = np.diff(moving)
-    assert np.all(gaps >= 0.5 - 1e-9) and np.all(gaps <= 0.6 + 1e-9)
-    assert 2.0 < moving[0] <= 2.65 and moving[-1] < 6.2
-    with pytest.raises(ValueError, match="step_m"):
-        t3.thin_fixes(log, step_m=0.0)
-
-
 def test_repair_study_separates_the_bias_model_from_the_thinning():
     log, drive = t3.experiment2_log(trial_seeds(0, 1)[0], corners=((0, 0), (0, 1.0)), dwell_s=2.0)
-    study = t3.repair_study(log, drive["stop_end_s"], methods=("ekf", "method2"))
+    study = t3.repair_study(log, drive["stop_end_s"])
     assert list(study.columns) == ["all fixes", "one per 5 cm of travel"]
-    # the first column is the trial's own score: the same Eq. 27 means over the same stops
-    f = t3.eq27_per_stop(t3.score_log(log, drive["stop_end_s"], ["ekf"]), "ekf")
-    assert study.loc["ekf", "all fixes"] == pytest.approx(
-        f.loc[f["travelled_m"] >= t3.MIN_TRAVEL_M, "error_pct"].mean(), rel=1e-12
-    )
+    # the first column is each filter's trial score, the second the registered repair's
+    # for the coloured filter: the same Eq. 27 means over the same stops
+    names = ["ekf", *t3.THINNED]
+    trial = t3.score_log(log, drive["stop_end_s"], names)
+    for m, (row, col) in zip(
+        names, [("ekf", "all fixes"), ("ekf_coloured", "one per 5 cm of travel")], strict=True
+    ):
+        f = t3.eq27_per_stop(trial, m)
+        assert study.loc[row, col] == pytest.approx(
+            f.loc[f["travelled_m"] >= t3.MIN_TRAVEL_M, "error_pct"].mean(), rel=1e-12
+        )
     assert study.loc["ekf", "one per 5 cm of travel"] != study.loc["ekf", "all fixes"]
 
 

@@ -59,6 +59,7 @@ NEEDS: dict[str, tuple[str, ...]] = {
     "method1": ("gyro", "beacon"),
     "method2": ("gyro", "beacon"),
     "ekf_coloured": ("beacon",),
+    "ekf_coloured_thinned": ("beacon",),
 }
 """Streams a method needs beyond a motion stream (the thesis's switching methods need the
 gyro and Northstar; the coloured filter models Northstar's errors)."""

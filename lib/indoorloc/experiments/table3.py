@@ -14,10 +14,10 @@ Experiment 2 (Sec. 4.9.2, Fig. 41)
     method then replays the *same* log, so all are scored on the same sensor data.
     The loop is :func:`indoorloc.navigation.run_mission`'s, with each dwell simulated
     in one call (:func:`drive_mission`; same run, a fraction of the time). The
-    methods of :data:`THINNED` are scored a second time on the log's fixes thinned to
-    one per :data:`THIN_STEP_M` of wheel travel (:func:`thin_fixes`), as
-    ``<method>_thinned``: a proposed repair for filters that treat Northstar's slowly
-    varying bias as white noise.
+    methods of :data:`THINNED` are scored on experiment 2 only: our repair of a filter
+    that treats Northstar's slowly varying bias as white noise (the bias as a state,
+    and one fix per few centimetres of wheel travel, applied online in the filter:
+    :attr:`~indoorloc.fusion.ekf.EKFParams.min_fix_travel_m`).
 
 Both follow the thesis's order of work: calibrate first, the thesis's way
 (:func:`~indoorloc.experiments.fusion_thesis.thesis_calibration`: epsilon from ten
@@ -75,7 +75,6 @@ __all__ = [
     "table3_frame",
     "table3_trial",
     "targets",
-    "thin_fixes",
 ]
 
 METHODS = (*THESIS_METHODS, "ekf")
@@ -97,12 +96,9 @@ PRE_STANDSTILL_S = 10.0
 EXP2_STEP_M = 0.25
 EXP2_DWELL_S = 20.0
 """Experiment 2's 25 cm steps and 20 s stops (thesis Sec. 4.9.2)."""
-THINNED = ("ekf_coloured",)
-"""Scored again on experiment 2 with :func:`thin_fixes`: our proposed repair of the EKF."""
-THIN_STEP_M = 0.05
-"""Wheel travel between two fixes kept by :func:`thin_fixes`: a tenth of the ceiling
-halo's correlation length (``NorthstarParams.halo_corr_length_m``, 0.5 m), so the fixes
-a filter treats as independent are not 200 copies of one bias at a stop."""
+THINNED = ("ekf_coloured_thinned",)
+"""Scored on experiment 2 only: our repaired EKF, which applies one beacon fix per
+:data:`~indoorloc.fusion.ekf.THINNED_FIX_PARAMS`'s ``min_fix_travel_m`` of wheel travel."""
 WITHIN_M = 2.0
 """Northstar's "optimum field of view" (thesis Sec. 4.9.3: 3-4 % within 2 m)."""
 FAR_M = 2.9
@@ -144,8 +140,10 @@ def _truth_at(truth: pd.DataFrame, t_s) -> tuple[np.ndarray, np.ndarray]:
 def score_log(log, stop_end_s, methods) -> dict:
     """Every method's per-stop statistics on a calibrated log, and the true stops.
 
-    Returns a trial's shape: ``stops`` (end times, true x, y, distance travelled) and
-    per method the 20-sample ``mean`` and ``std`` at each stop (:func:`stop_statistics`).
+    ``methods``: registered names, or a mapping of names to estimators (a filter with
+    settings of its own). Returns a trial's shape: ``stops`` (end times, true x, y,
+    distance travelled) and per method the 20-sample ``mean`` and ``std`` at each stop
+    (:func:`stop_statistics`).
     """
     from ..fusion import localize
     from ..logs import Log
@@ -163,41 +161,16 @@ def score_log(log, stop_end_s, methods) -> dict:
         },
         "methods": {},
     }
-    for m in methods:
+    named = methods.items() if isinstance(methods, dict) else ((m, m) for m in methods)
+    for m, method in named:
         with warnings.catch_warnings():
             # a thesis method may warn about its own choices (a fix it rejects); the
             # scores show their effect
             warnings.simplefilter("ignore", RuntimeWarning)
-            est = localize(replay, m)
+            est = localize(replay, method)
         st = stop_statistics(est, stop_end_s)
         out["methods"][m] = {"mean": st["mean"].tolist(), "std": st["std"].tolist()}
     return out
-
-
-def thin_fixes(log, step_m: float = THIN_STEP_M):
-    """A copy of ``log`` keeping a beacon fix only after ``step_m`` of wheel travel.
-
-    Travel is the mean of the two wheels' absolute encoder travel (nominal wheel size),
-    so turning on the spot counts (the detector sits off the axle) and standing still
-    does not: a stop keeps its first fix. No ground truth is used.
-    """
-    from ..logs import Log
-
-    if not step_m > 0:
-        raise ValueError(f"step_m must be positive, got {step_m!r}")
-    w, r = log.wheels, log.robot
-    ticks = w[["ticks_left", "ticks_right"]].to_numpy(dtype=float)
-    per_tick = np.array([r.metres_per_tick_left, r.metres_per_tick_right])
-    step = np.abs(np.diff(ticks, axis=0, prepend=ticks[:1])) * per_tick
-    travel = np.cumsum(step.mean(axis=1))
-    at_fix = np.interp(log.beacon["t"].to_numpy(dtype=float), w["t"].to_numpy(dtype=float), travel)
-    keep, last = [], -math.inf
-    for i, s in enumerate(at_fix):
-        if s - last >= step_m:
-            keep.append(i)
-            last = s
-    beacon = log.beacon.iloc[keep].reset_index(drop=True)
-    return Log(dict(log.meta), {**log.streams, "beacon": beacon}, log.path)
 
 
 # ------------------------------------------------------------------ experiment 1
@@ -330,18 +303,15 @@ def experiment2_trial(
 ) -> dict:
     """One seed of experiment 2: per stop, each method's mean and std (20 samples).
 
-    ``thinned`` methods are scored again on :func:`thin_fixes`'s log, as
-    ``"<method>_thinned"``. ``quick``: the path's first two legs with 2 s stops (tests).
+    ``thinned`` methods are scored as well (experiment 2's extra rows, :data:`THINNED`).
+    ``quick``: the path's first two legs with 2 s stops (tests).
     """
     from ..simulation.scenarios import EXP2_CORNERS
 
     corners = EXP2_CORNERS[:3] if quick else EXP2_CORNERS
     dwell = 2.0 if quick else EXP2_DWELL_S
     log, drive = experiment2_log(seed, driver, corners, dwell, engine)
-    out = score_log(log, drive["stop_end_s"], methods)
-    if thinned:
-        extra = score_log(thin_fixes(log), drive["stop_end_s"], thinned)["methods"]
-        out["methods"].update({f"{m}_thinned": v for m, v in extra.items()})
+    out = score_log(log, drive["stop_end_s"], [*methods, *thinned])
     out["finished"] = bool(drive["finished"])
     out["duration_s"] = float(log.ground_truth["t"].iloc[-1])
     return out
@@ -385,17 +355,23 @@ def table3_configs(
     return exp2 + exp1
 
 
-def repair_study(log, stop_end_s, methods=("ekf", "ekf_coloured", "method2")) -> pd.DataFrame:
-    """Mean Eq. 27 error (%) of ``methods`` on ``log`` with every fix and with thinned fixes.
+def repair_study(log, stop_end_s, methods=("ekf", "ekf_coloured")) -> pd.DataFrame:
+    """Mean Eq. 27 error (%) of EKFs on ``log`` applying every fix and fewer fixes.
 
     Separates the two parts of the repair for a filter that treats Northstar's bias as
-    white noise: a model of the bias (``ekf_coloured``) and fewer copies of it
-    (:func:`thin_fixes`). Columns "all fixes" and "one per THIN_STEP_M of travel".
+    white noise: a model of the bias (``ekf_coloured``) and fewer copies of it (each
+    filter again with :data:`~indoorloc.fusion.ekf.THINNED_FIX_PARAMS`'s
+    ``min_fix_travel_m``). Columns "all fixes" and "one per <step> cm of travel".
     """
-    cols = {"all fixes": log, f"one per {100 * THIN_STEP_M:g} cm of travel": thin_fixes(log)}
+    from ..fusion import make
+    from ..fusion.ekf import THINNED_FIX_PARAMS
+
+    step_m = THINNED_FIX_PARAMS.min_fix_travel_m
+    spaced = {m: make(m, log, params=THINNED_FIX_PARAMS) for m in methods}
+    cols = {"all fixes": list(methods), f"one per {100 * step_m:g} cm of travel": spaced}
     out = {}
-    for col, lg in cols.items():
-        trial = score_log(lg, stop_end_s, methods)
+    for col, ms in cols.items():
+        trial = score_log(log, stop_end_s, ms)
         out[col] = {m: _per_seed([trial], m)["mean"] for m in methods}
     return pd.DataFrame(out)
 

@@ -32,7 +32,10 @@ After :attr:`EKFParams.reacquire_after` gated-out fixes in a row the filter is l
 (kidnapped) and restarts from the fix. The log's ``[calibration]`` table (wheel scales,
 epsilon, gyro bias and scale) is applied to the inputs. An unknown mounting yaw is found
 by :func:`calibrate_mount_yaw` (a calibration step) or carried as a state by
-:class:`ColouredBeaconEKF`, which also models Northstar's slowly varying errors.
+:class:`ColouredBeaconEKF`, which also models Northstar's slowly varying errors;
+:class:`ThinnedColouredEKF` (``ekf_coloured_thinned``) also spaces the fixes it applies
+by wheel travel (:attr:`EKFParams.min_fix_travel_m`), an online measurement policy for
+fixes whose errors are shared from one to the next.
 
 Real logs (the "Real robots" chapter): odometry that holds velocity *commands* (``[source]
 odometry_is_commands``) gets the looser ``command_*`` motion noise; their delay and scales
@@ -67,6 +70,7 @@ from .base import Estimator, register_method
 __all__ = [
     "EKF",
     "SCALE_EKF_PARAMS",
+    "THINNED_FIX_PARAMS",
     "BeaconErrorParams",
     "BeaconNoise",
     "ColouredBeaconEKF",
@@ -76,6 +80,7 @@ __all__ = [
     "GyroScaleParams",
     "OdometryScaleParams",
     "ScaleEKF",
+    "ThinnedColouredEKF",
     "apply_command_calibration",
     "beacon_model",
     "calibrate_commands",
@@ -209,6 +214,13 @@ class EKFParams:
     1 for a sensor whose errors are independent from one reading to the next (the
     simulator's); more for a real one whose successive readings share their error, which
     a filter that takes them as independent would overweight (:data:`SCALE_EKF_PARAMS`)."""
+    min_fix_travel_m: float = 0.0
+    """Apply a beacon fix only once the wheels have carried the robot this far (mean of
+    the two wheels' absolute travel, so turning on the spot counts) since the last
+    accepted fix; the first fix, and every fix while the last one was gated out (so a
+    lost filter can reacquire), is always applied. 0 applies every fix. For a sensor
+    whose fixes share their error at a place (Northstar's moving window and ceiling
+    field), so that a stop does not hand the filter hundreds of copies of one bias."""
     command_travel_var_m2_per_m: float = 4e-3
     """Along-track variance per metre when the odometry holds velocity COMMANDS
     (``[source] odometry_is_commands``): a command is not a measurement of the motion
@@ -440,6 +452,10 @@ class EKF(Estimator):
         self._t_wheels: float | None = None
         self._ticks: tuple[float, float] | None = None
         self._rejects = 0
+        self._travel_m = 0.0  # wheels' mean absolute travel since start (min_fix_travel_m)
+        self._abs_speed = 0.0
+        self._travel_at_fix: float | None = None
+        self.fixes_skipped = 0
         # dead-reckoned track (t, x, y, theta) for delayed fixes; kept only with a latency
         self._odo = [float(t_s), x, y, _wrap(th)]
         self._track: deque | None = (
@@ -483,6 +499,8 @@ class EKF(Estimator):
         self._w_wheels = float(d["omega"]) / self.calibration["epsilon"]
         s = self.params.stationary_speed_m_s
         self._stationary = abs(self._v) < s and abs(self._w_wheels * self.robot.wheelbase_m) < s
+        half = 0.5 * self._w_wheels * self.calibration["wheelbase_m"]
+        self._abs_speed = 0.5 * (abs(self._v - half) + abs(self._v + half))
         self._advance(t_s)
 
     def on_wheels(self, t_s: float, d: dict):
@@ -505,6 +523,7 @@ class EKF(Estimator):
         # Counts are the travel of the interval just ended: apply them to it (Eq. 1-2).
         self._v = 0.5 * (vl + vr)
         self._w_wheels = (vr - vl) / cal["wheelbase_m"]
+        self._abs_speed = 0.5 * (abs(vl) + abs(vr))
         self._stationary = still
         self._advance(t_s)
 
@@ -523,6 +542,7 @@ class EKF(Estimator):
         self._t_pred = t_s
         p = self.params
         dP = self._v * dt
+        self._travel_m += self._abs_speed * dt
         if self._stationary:  # no wheel motion: no turn (the zero-rate update's premise)
             gyro, w, q_th = False, 0.0, 0.0
         elif self._w_gyro is not None and t_s - self._t_gyro <= p.gyro_timeout_s:
@@ -618,8 +638,18 @@ class EKF(Estimator):
         )  # fmt: skip
 
     # --- absolute updates ----------------------------------------------------------------
+    def _fix_due(self) -> bool:
+        """Whether :attr:`EKFParams.min_fix_travel_m` lets the next beacon fix in."""
+        last = self._travel_at_fix
+        if last is None or self._rejects or self._travel_m - last >= self.params.min_fix_travel_m:
+            return True
+        self.fixes_skipped += 1
+        return False
+
     def on_beacon(self, t_s: float, d: dict):
         self._advance(t_s)
+        if not self._fix_due():
+            return False
         p = self.params
         (px, py, pth), H = beacon_model(self._x, self.beacon_mount)
         px, py, pth, H = self._beacon_errors(px, py, pth, H)
@@ -637,10 +667,12 @@ class EKF(Estimator):
             ok = self._update(t_s, "beacon", np.array([zx - px, zy - py, r_th]), H, R)
         if ok:
             self._rejects = 0
+            self._travel_at_fix = self._travel_m
             return True
         self._rejects += 1
         if self._rejects >= p.reacquire_after:
             self._reset_to_fix(zx, zy, float(d["theta"]), R)
+            self._travel_at_fix = self._travel_m
         return False
 
     def _beacon_errors(self, px, py, pth, H):
@@ -998,6 +1030,9 @@ class ColouredBeaconEKF(FilterpyEKF):
         return px + ex + ox, py + ey + oy, _wrap(pth + eth + oth), Hn
 
     def on_beacon(self, t_s: float, d: dict):
+        self._advance(t_s)
+        if not self._fix_due():
+            return False  # before the rescale: a skipped fix leaves the state alone
         e = self.errors
         if "var_x" in d:
             vxy = 0.5 * (float(d["var_x"]) + float(d["var_y"]))
@@ -1011,6 +1046,25 @@ class ColouredBeaconEKF(FilterpyEKF):
         return super().on_beacon(
             t_s, {**d, "var_x": w * vxy, "var_y": w * vxy, "var_theta": w * vth}
         )
+
+
+THINNED_FIX_PARAMS = replace(EKFParams(), min_fix_travel_m=0.05)
+""":class:`ThinnedColouredEKF`'s settings: :class:`EKFParams` with one beacon fix per 5 cm
+of wheel travel. Northstar's fix is a 20-frame moving average at 10 Hz, so successive
+fixes share 19 of their 20 frames, and the ceiling field that biases them varies over
+``NorthstarParams.halo_corr_length_m`` (0.5 m): 5 cm is a tenth of that, so at a 20 s
+stop the filter meets one fix instead of 200 copies of one bias."""
+
+
+@register_method("ekf_coloured_thinned")
+class ThinnedColouredEKF(ColouredBeaconEKF):
+    """:class:`ColouredBeaconEKF` applying one beacon fix per 5 cm of wheel travel
+    (:data:`THINNED_FIX_PARAMS`): the bias as a state, and not hundreds of copies of it.
+    """
+
+    def __init__(self, robot=None, meta=None, params=None, landmarks=None, scale=None,
+                 errors: BeaconErrorParams | None = None):  # fmt: skip
+        super().__init__(robot, meta, params or THINNED_FIX_PARAMS, landmarks, scale, errors)
 
 
 def sensor_xy(x, mount) -> tuple[float, float]:
