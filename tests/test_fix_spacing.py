@@ -71,3 +71,23 @@ def test_registered_repair_spaces_its_fixes_like_the_coloured_filter_told_to():
     assert a.params.min_fix_travel_m == STEP_M > 0
     np.testing.assert_array_equal(beacon_updates(a), beacon_updates(b))
     np.testing.assert_allclose(ea[["x", "y", "theta"]], eb[["x", "y", "theta"]], rtol=0, atol=0)
+
+
+def test_a_lost_filter_tries_every_fix_until_it_reacquires():
+    # Kidnapped at the stop: from t = 6 s the fixes are 1 m off. Still, no fix is due;
+    # the first is 4 samples into the turn (10.4 s, as in the count above) and is gated
+    # out; then every next fix is tried, not one per STEP_M, so after reacquire_after of
+    # them the filter restarts from the fix, and the spacing resumes from there.
+    log = make_log(RUN)
+    log.beacon.loc[log.beacon["t"] > 6.0, "x"] += 1.0
+    est = make("ekf", log, params=THINNED_FIX_PARAMS)
+    localize(log, est)
+    nis = est.nis_frame()
+    fixes = nis[(nis["stream"] == "beacon") & (nis["t"] > 6.0)]
+    n = THINNED_FIX_PARAMS.reacquire_after
+    lost = fixes[~fixes["accepted"]]
+    np.testing.assert_allclose(lost["t"], 10.4 + 0.1 * np.arange(n), atol=1e-9)
+    assert est.resets == 1
+    after = fixes.loc[fixes["t"] > lost["t"].iloc[-1], "t"].to_numpy()
+    np.testing.assert_allclose(np.diff(np.r_[lost["t"].iloc[-1], after]), 0.7, atol=1e-9)
+    assert est.pose[0] == pytest.approx(1.0 + 1.0, abs=1e-6)  # on the moved fixes
