@@ -7,13 +7,14 @@ import pytest
 from synthetic import SyntheticRun, make_log, truth
 
 from indoorloc.fusion import localize, make
+from indoorloc.fusion.batch import run_logs
 from indoorloc.fusion.ekf import THINNED_FIX_PARAMS, EKFParams
 
 STEP_M = THINNED_FIX_PARAMS.min_fix_travel_m
 # 1 m straight at 0.2 m/s, 5 s standing still, then 2 rad on the spot at 0.5 rad/s;
 # a noiseless fix at every 0.1 s sample (140 of them)
 RUN = SyntheticRun(segments=((0.2, 0.0, 5.0), (0.0, 0.0, 5.0), (0.0, 0.5, 4.0)))
-FILTERS = ("ekf", "ekf_filterpy", "ekf_coloured", "ekf_scale")
+FILTERS = ("ekf", "ekf_filterpy", "ekf_coloured", "ekf_scale", "ukf")
 
 
 def wheel_travel_m(run: SyntheticRun) -> tuple[np.ndarray, np.ndarray]:
@@ -55,6 +56,11 @@ def test_fixes_are_spaced_by_wheel_travel(name):
     # none at the stop
     assert not np.any((applied > 5.0 + 1e-9) & (applied <= 10.0 + 1e-9))
     assert est.fixes_skipped == n_fixes - len(applied)
+
+
+def test_the_batch_filter_refuses_a_spacing_it_does_not_apply():
+    with pytest.raises(ValueError, match="min_fix_travel_m"):
+        run_logs([make_log(RUN)], params=THINNED_FIX_PARAMS)
 
 
 def test_the_default_applies_every_fix():

@@ -216,6 +216,8 @@ def run_logs(
         raise ValueError("run_logs has no delayed-fix compensation; use EKF for logs with latency")
     robot = lg0.robot or PIONEER_3DX
     params = params or EKFParams()
+    if params.min_fix_travel_m > 0:
+        raise ValueError("run_logs applies every beacon fix; use EKF for min_fix_travel_m > 0")
     ekf = BatchEKF(len(logs), robot, lg0.meta, params)
     t0 = min(float(f["t"].iloc[0]) for f in lg0.streams.values() if "t" in f and len(f))
     if pose0 is None:  # each run's own first reference pose, as localize() starts

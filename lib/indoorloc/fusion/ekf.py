@@ -665,13 +665,18 @@ class EKF(Estimator):
             ok = self._update(t_s, "beacon", np.array([zx - px, zy - py]), H[:2], R[:2, :2])
         else:
             ok = self._update(t_s, "beacon", np.array([zx - px, zy - py, r_th]), H, R)
+        return self._fix_outcome(ok, zx, zy, float(d["theta"]), R)
+
+    def _fix_outcome(self, ok: bool, zx: float, zy: float, z_th: float, R) -> bool:
+        """Book-keeping after a beacon update: the run of gated-out fixes (a reset to
+        the fix after :attr:`EKFParams.reacquire_after`), the travel at the last fix."""
         if ok:
             self._rejects = 0
             self._travel_at_fix = self._travel_m
             return True
         self._rejects += 1
-        if self._rejects >= p.reacquire_after:
-            self._reset_to_fix(zx, zy, float(d["theta"]), R)
+        if self._rejects >= self.params.reacquire_after:
+            self._reset_to_fix(zx, zy, z_th, R)
             self._travel_at_fix = self._travel_m
         return False
 

@@ -141,6 +141,8 @@ class UKF(EKF):
 
     def on_beacon(self, t_s: float, d: dict):
         self._advance(t_s)
+        if not self._fix_due():  # EKFParams.min_fix_travel_m, as in EKF.on_beacon
+            return False
         p = self.params
         mx, my, mt = self.beacon_mount
 
@@ -163,13 +165,7 @@ class UKF(EKF):
         else:
             z = np.array([zx, zy, _wrap(pth + r_th)])  # the chosen heading hypothesis
             ok = self._ukf_update(t_s, "beacon", z, R, hx, (2,))
-        if ok:
-            self._rejects = 0
-            return True
-        self._rejects += 1
-        if self._rejects >= p.reacquire_after:
-            self._reset_to_fix(zx, zy, float(d["theta"]), R)
-        return False
+        return self._fix_outcome(ok, zx, zy, float(d["theta"]), R)
 
     def on_landmark_obs(self, t_s: float, d: dict):
         lm = self.landmarks.get(int(d["landmark_id"]))
