@@ -28,6 +28,7 @@ from ..fusion.gyrodometry import ThesisKFParams, ThesisRateFilter, steady_state_
 from ..geometry import angle_diff
 from ..navigation.controller import ControllerParams
 from ..navigation.unicycle import simulate_continuous
+from ..robot import PIONEER_3DX
 from ..sensors.northstar import Northstar, NorthstarParams, Projector
 
 __all__ = [
@@ -60,7 +61,7 @@ class GyrodometryDrive:
     """Forward speed (the thesis's runs are 0.1-0.3 m/s)."""
     turn_rate_rad_s: float = 0.5
     """Yaw rate in the turn, which starts at 5 s and lasts pi / 2 / this."""
-    wheelbase_m: float = 0.33
+    wheelbase_m: float = PIONEER_3DX.wheelbase_m
     """Effective wheelbase D eps the filter's A uses (the P3-DX's nominal)."""
     wheel_noise_m_s: float = 0.001
     """Std of a wheel speed reading: sqrt(R_wheel) of the thesis's R, about 1 mm/s."""
