@@ -20,6 +20,14 @@ def _pose_error(got, want) -> tuple[float, float]:
     )
 
 
+def _same_shape(result: CheckResult, case: str, got, want, per: str) -> bool:
+    """Record a problem when the student's array has the wrong shape; say what one row is."""
+    if got.shape == want.shape:
+        return True
+    result.problems.append(f"{case}: returned shape {got.shape}, expected {want.shape} ({per})")
+    return False
+
+
 @exercise(
     "odometry-ticks",
     function="my_odometry",
@@ -47,10 +55,7 @@ def check_odometry_ticks(func, rng: np.random.Generator, result: CheckResult) ->
         args = (tl % COUNTER_MODULUS, tr % COUNTER_MODULUS) if wrapped else (tl, tr)
         got = np.asarray(call_student(func, *args, p, case=name), dtype=float)
         result.cases += 1
-        if got.shape != want.shape:
-            result.problems.append(
-                f"{name}: returned shape {got.shape}, expected {want.shape} (one pose per sample)"
-            )
+        if not _same_shape(result, name, got, want, "one pose per sample"):
             continue
         dpos, dth = _pose_error(got, want)
         if dpos < 1e-6 and dth < 1e-9:
@@ -193,10 +198,7 @@ def check_mt_revolution(func, rng: np.random.Generator, result: CheckResult) -> 
             want = _revolution_speed(te, ce, t_eval, pitch, n)
         got = np.asarray(call_student(func, te, ce, t_eval, pitch, n, case=name), dtype=float)
         result.cases += 1
-        if got.shape != want.shape:
-            result.problems.append(
-                f"{name}: returned shape {got.shape}, expected {want.shape} (one per t_eval)"
-            )
+        if not _same_shape(result, name, got, want, "one per t_eval"):
             continue
         extra, missing = _nan_mismatch(got, want)
         if extra or missing:
@@ -278,10 +280,7 @@ def check_northstar_rooms(func, rng: np.random.Generator, result: CheckResult) -
         want = compose(room_pose, local)
         got = np.asarray(call_student(func, fixes.copy(), list(projs), case=name), dtype=float)
         result.cases += 1
-        if got.shape != want.shape:
-            result.problems.append(
-                f"{name}: returned shape {got.shape}, expected {want.shape} (one pose per fix)"
-            )
+        if not _same_shape(result, name, got, want, "one pose per fix"):
             continue
         dpos, dth = _pose_error(got, want)
         if dpos < 1e-9 and dth < 1e-9:
@@ -383,10 +382,7 @@ def check_switching_hold(func, rng: np.random.Generator, result: CheckResult) ->
             want = _switch_variant(odo, gyro, thr, hold)
         got = np.asarray(call_student(func, odo.copy(), gyro.copy(), thr, hold, case=name))
         result.cases += 1
-        if got.shape != want.shape:
-            result.problems.append(
-                f"{name}: returned shape {got.shape}, expected {want.shape} (one per cycle)"
-            )
+        if not _same_shape(result, name, got, want, "one per cycle"):
             continue
         got = got.astype(float)
         if np.any(np.isnan(got)):
@@ -750,10 +746,7 @@ def check_twin_slip(func, rng: np.random.Generator, result: CheckResult) -> None
         want = _slip_variant(cmd, patch, mu * g * dt)
         got = np.asarray(call_student(func, cmd.copy(), patch.copy(), mu, dt, g, case=name))
         result.cases += 1
-        if got.shape != want.shape:
-            result.problems.append(
-                f"{name}: returned shape {got.shape}, expected {want.shape} (one per step)"
-            )
+        if not _same_shape(result, name, got, want, "one per step"):
             continue
         got = got.astype(float)
         err = np.abs(got - want)
