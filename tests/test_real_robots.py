@@ -1,8 +1,8 @@
 """The "Real robots" targets on the public logs (skipped where the logs cannot be had).
 
 One configuration for every log (:data:`~indoorloc.fusion.ekf.SCALE_EKF_PARAMS`, the
-command calibration estimated from each log itself); ATE against the log's reference and
-the NEES, so that an accurate but overconfident filter fails.
+command calibration and the camera mount estimated from each log itself); ATE against the
+log's reference and the NEES, so that an accurate but overconfident filter fails.
 """
 
 from __future__ import annotations
@@ -10,7 +10,7 @@ from __future__ import annotations
 import pytest
 
 from indoorloc import datasets
-from indoorloc.report import analyse
+from indoorloc.report import analyse, fix_offset_from_reference, held_out
 
 
 def _log(name):
@@ -40,5 +40,32 @@ def test_enmt482_meets_the_target_outside_the_reference_jumps():
     # the spans around the SLAM reference's jumps hold most of the raw error
     assert 0.6 < result.scored_fraction < 0.9
     assert s.loc["ekf", "ate_rmse_m"] < 0.2 * s.loc["ekf", "ate_all_rows_m"]
-    assert s.loc["ekf_scale", "ate_rmse_m"] < 0.13  # online: one minute without a marker
+    # online, with the mount from the log: 0.102 m measured; one minute without a marker
+    assert s.loc["ekf_scale", "ate_rmse_m"] < 0.11
     assert s.loc["ekf_scale+rts", "ate_rmse_m"] <= 0.10  # issue 10's target, offline
+
+
+def test_enmt482_camera_mount_from_the_log_itself_lowers_error_and_nees():
+    log = _log("enmt482")
+    with_mount = analyse(log, methods=["ekf_scale"], smoothed=())
+    stated = analyse(log, methods=["ekf_scale"], smoothed=(), mount=None)
+    m = with_mount.calibration["mount"]
+    # the camera sits behind the axle (halves of the log: -12 and -15 cm), nearly straight
+    assert -0.2 < m["x_m"] < -0.07 and abs(m["y_m"]) < 0.04 and abs(m["theta_rad"]) < 0.03
+    assert abs(m["delay_s"]) <= 0.1  # the clocks agree to within an odometry interval
+    # the fixes at a zero mount sit on the SLAM pose: it follows the camera's point
+    off = fix_offset_from_reference(log)
+    assert abs(off["forward_m"]) < 0.02 < abs(m["x_m"]) and abs(off["left_m"]) < 0.02
+    a = with_mount.scores.loc["ekf_scale"].astype(float)
+    b = stated.scores.loc["ekf_scale"].astype(float)
+    assert a["ate_rmse_m"] < 0.9 * b["ate_rmse_m"]
+    assert a["nees_mean"] < 0.8 * b["nees_mean"]
+
+
+def test_enmt482_mount_held_out_on_the_other_half():
+    table = held_out(_log("enmt482"))
+    both = table[table["scored half"] == "both"].set_index("mount from")
+    # calibrated on one half, scored on the other, both halves pooled
+    assert both.loc["other half", "ate_rmse_m"] <= 0.10
+    assert both.loc["other half", "ate_rmse_m"] < 0.85 * both.loc["stated", "ate_rmse_m"]
+    assert both.loc["other half", "nees_mean"] < both.loc["stated", "nees_mean"]

@@ -4,12 +4,18 @@ What the "Real robots" chapter and ``indoorloc report`` share:
 
 * :func:`applicable_methods`: the registered methods a log's streams can feed;
 * :func:`prepare`: the calibration steps a log calls for, estimated from the log itself
-  (commanded velocities: delay and scales by :func:`~indoorloc.fusion.ekf.calibrate_commands`);
+  (commanded velocities: delay and scales by :func:`~indoorloc.fusion.ekf.calibrate_commands`;
+  a fix sensor whose mount the log does not state: the mount and clock offset by
+  :func:`~indoorloc.calibration.mount.calibrate_mount`);
 * :func:`scored_mask`: which reference rows to score, leaving out the spans around the
   jumps an importer flagged (``ground_truth.csv`` column ``jump``: a SLAM reference that
   relocalises is wrong there, not the estimate);
 * :func:`analyse`: run the methods online (and the best filter offline, smoothed) and
-  score them (ATE, RPE over 1 s, error % of distance, NEES; :mod:`indoorloc.evaluation`).
+  score them (ATE, RPE over 1 s, error % of distance, NEES; :mod:`indoorloc.evaluation`)
+  at the point the reference follows (``[source] reference_point``: the base, or the
+  beacon sensor's point for a SLAM pose built from the same camera);
+* :func:`held_out`: the mount calibrated on one half of a log, scored on the other;
+* :func:`fix_offset_from_reference`: where the fixes sit relative to the reference pose.
 
 :func:`write_report` executes the analysis notebook (``reports/analysis.md``, shipped with
 the package) on a log with papermill and writes it as one self-contained HTML file.
@@ -26,9 +32,17 @@ import numpy as np
 import pandas as pd
 
 from . import fusion
+from .calibration.mount import (
+    MARKER_COLUMNS,
+    MountCalibration,
+    apply_mount,
+    calibrate_mount,
+    sensor_track,
+)
 from .evaluation import Association, associate, evaluate, nees, rpe
-from .fusion.ekf import apply_command_calibration, calibrate_commands
+from .fusion.ekf import apply_command_calibration, calibrate_commands, sensor_mount
 from .fusion.smoother import smooth
+from .geometry import wrap_angle
 from .logs import Log, read_log
 
 __all__ = [
@@ -39,10 +53,13 @@ __all__ = [
     "Analysis",
     "analyse",
     "applicable_methods",
+    "fix_offset_from_reference",
+    "held_out",
     "plot_errors",
     "plot_trajectories",
     "prepare",
     "reference_std_m",
+    "reported_track",
     "scored_mask",
     "scored_rpe",
     "write_report",
@@ -85,23 +102,58 @@ def applicable_methods(log: Log) -> list[str]:
     ]
 
 
-def prepare(log: Log) -> tuple[Log, dict]:
+def _needs_mount(log: Log) -> bool:
+    b = log.beacon
+    stated = log.meta.get("source", {}).get("beacon_mount_stated", True)
+    return b is not None and not stated and all(c in b for c in MARKER_COLUMNS)
+
+
+def prepare(log: Log, mount: MountCalibration | str | None = "auto") -> tuple[Log, dict]:
     """The log the estimators should see, and what was done to it.
 
     Commanded velocities (``[source] odometry_is_commands``) lead and overstate the motion:
     when the log has landmark sightings the delay and scales are estimated from them
     (:func:`~indoorloc.fusion.ekf.calibrate_commands`) and applied to the commands.
+
+    A beacon whose mount the log does not state (``[source] beacon_mount_stated =
+    false``) and whose fixes carry the marker in the sensor's frame gets its mount from
+    ``mount``: ``"auto"`` estimates it from the log (:func:`calibrate_mount`), a
+    :class:`MountCalibration` is used as given (one estimated on another part of the
+    log), None leaves the stated (zero) mount.
     """
     src = log.meta.get("source", {})
+    info: dict = {}
     if src.get("odometry_is_commands") and log.landmark_obs is not None:
         cal = calibrate_commands(log)
-        return apply_command_calibration(log, cal), {
+        log = apply_command_calibration(log, cal)
+        info = {
             "delay_s": cal.delay_s,
             "v_scale": cal.v_scale,
             "omega_scale": cal.omega_scale,
             "pairs": cal.pairs,
         }
-    return log, {}
+    if mount is not None and _needs_mount(log):
+        m = calibrate_mount(log) if isinstance(mount, str) else mount
+        log = apply_mount(log, m)
+        info["mount"] = {
+            "x_m": m.x_m,
+            "y_m": m.y_m,
+            "theta_rad": m.theta_rad,
+            "delay_s": m.delay_s,
+            "pairs": m.pairs,
+        }
+    return log, info
+
+
+def reported_track(log: Log, estimate: pd.DataFrame) -> pd.DataFrame:
+    """``estimate`` (of the base) at the point ``log``'s reference follows.
+
+    ``[source] reference_point = "beacon"``: the beacon sensor's point, through its mount
+    (:func:`~indoorloc.calibration.mount.sensor_track`); otherwise the base itself.
+    """
+    if log.meta.get("source", {}).get("reference_point") == "beacon":
+        return sensor_track(estimate, sensor_mount(log.meta, "beacon"))
+    return estimate
 
 
 def scored_mask(ground_truth: pd.DataFrame, t_s: np.ndarray) -> np.ndarray:
@@ -168,9 +220,11 @@ def scored_rpe(a: Association, keep: np.ndarray, delta_s: float = 1.0) -> dict:
     }
 
 
-def _score(gt: pd.DataFrame, est: pd.DataFrame) -> dict:
+def _score(gt: pd.DataFrame, est: pd.DataFrame, window_s=None) -> dict:
     a = associate(gt, est)
     keep = scored_mask(gt, a.t_s)
+    if window_s is not None:
+        keep &= (a.t_s >= window_s[0]) & (a.t_s < window_s[1])
     err = a.position_error_m[keep]
     has_cov = np.isfinite(a.cov).all(axis=(1, 2))
     n = nees(a)[keep[has_cov]] if has_cov.any() else []
@@ -184,6 +238,7 @@ def _score(gt: pd.DataFrame, est: pd.DataFrame) -> dict:
         "error_pct_final": full["error_pct_of_distance"]["final"],
         "distance_m": full["distance_m"],
         "nees_mean": float(np.mean(n)) if len(n) else math.nan,
+        "rows": int(keep.sum()),
     }
 
 
@@ -193,22 +248,113 @@ their smoothed track is named ``<method>+rts``."""
 
 
 def analyse(
-    log: Log, methods: list[str] | None = None, smoothed: tuple[str, ...] = SMOOTHED
+    log: Log,
+    methods: list[str] | None = None,
+    smoothed: tuple[str, ...] = SMOOTHED,
+    mount: MountCalibration | str | None = "auto",
 ) -> Analysis:
-    """Prepare ``log``, run ``methods`` (default: every applicable one) online, and the
-    ``smoothed`` ones among them offline too; score them all."""
-    ready, cal = prepare(log)
+    """Prepare ``log`` (``mount`` as for :func:`prepare`), run ``methods`` (default: every
+    applicable one) online, and the ``smoothed`` ones among them offline too; score them
+    all. The estimates are kept at the point the reference follows (:func:`reported_track`).
+    """
+    ready, cal = prepare(log, mount)
     names = applicable_methods(ready) if methods is None else methods
-    estimates = {m: fusion.localize(ready, m) for m in names}
+    estimates = {m: reported_track(ready, fusion.localize(ready, m)) for m in names}
     for m in smoothed:
         if m in names:
-            estimates[f"{m}+rts"] = smooth(ready, m)
+            estimates[f"{m}+rts"] = reported_track(ready, smooth(ready, m))
     gt = ready.ground_truth
     if gt is None:
         return Analysis(ready, cal, estimates, None, math.nan)
     scores = pd.DataFrame({m: _score(gt, e) for m, e in estimates.items()}).T
     frac = float(scored_mask(gt, gt["t"].to_numpy()).mean())
     return Analysis(ready, cal, estimates, scores, frac)
+
+
+def held_out(log: Log, methods=("ekf_scale",), split_s: float | None = None) -> pd.DataFrame:
+    """Mount calibration estimated on one half of ``log`` and scored on the other.
+
+    The log is split at ``split_s`` (default: halfway through its fixes). For each half
+    and each method, the filter runs online over the whole log with the mount from: the
+    log's stated one (``"stated"``), the same half (``"same half"``, in-sample), the
+    other half (``"other half"``, held out) and the whole log; ATE and NEES count only
+    the scored rows of that half.
+
+    Returns
+    -------
+    DataFrame
+        One row per (scored half, mount source, method): the mount's x, y, yaw and delay,
+        ``ate_rmse_m``, ``nees_mean`` and the scored ``rows``; then, as scored half
+        ``"both"``, the two halves pooled (root of the row-weighted mean square error,
+        row-weighted NEES).
+    """
+    if not _needs_mount(log):
+        raise ValueError("held_out needs a log whose beacon mount is to be calibrated")
+    t = log.beacon["t"].to_numpy(dtype=float)
+    split = 0.5 * (t.min() + t.max()) if split_s is None else float(split_s)
+    halves = {"first": (-math.inf, split), "second": (split, math.inf)}
+    cals = {h: calibrate_mount(log, t_range_s=w) for h, w in halves.items()}
+    cals["whole log"] = calibrate_mount(log)
+    rows = []
+    for half, window in halves.items():
+        other = "second" if half == "first" else "first"
+        sources = {
+            "stated": None,
+            "same half": cals[half],
+            "other half": cals[other],
+            "whole log": cals["whole log"],
+        }
+        for source, cal in sources.items():
+            ready, _ = prepare(log, cal)
+            m = sensor_mount(ready.meta, "beacon")
+            for method in methods:
+                est = reported_track(ready, fusion.localize(ready, method))
+                s = _score(ready.ground_truth, est, window)
+                rows.append({
+                    "scored half": half, "mount from": source, "method": method,
+                    "mount_x_m": m[0], "mount_y_m": m[1], "mount_theta_rad": m[2],
+                    "delay_s": cal.delay_s if cal else math.nan,
+                    "ate_rmse_m": s["ate_rmse_m"], "nees_mean": s["nees_mean"],
+                    "rows": s["rows"],
+                })  # fmt: skip
+    table = pd.DataFrame(rows)
+    # both halves pooled: each scored with its own row count
+    pooled = []
+    for (source, method), g in table.groupby(["mount from", "method"], sort=False):
+        n = g["rows"].to_numpy(dtype=float)
+        pooled.append({
+            "scored half": "both", "mount from": source, "method": method,
+            "ate_rmse_m": float(np.sqrt(np.sum(n * g["ate_rmse_m"] ** 2) / n.sum())),
+            "nees_mean": float(np.sum(n * g["nees_mean"]) / n.sum()), "rows": int(n.sum()),
+        })  # fmt: skip
+    return pd.concat([table, pd.DataFrame(pooled)], ignore_index=True)
+
+
+def fix_offset_from_reference(log: Log) -> dict:
+    """Where ``log``'s beacon fixes sit relative to its reference pose, in the
+    reference's own frame: median forward and left offset (m) and heading offset (rad)
+    over the scored rows (outside the jump spans), each fix against the nearest
+    reference row in time.
+
+    Near zero for a reference that follows the fix sensor's point (or a map built with
+    the same mount the fixes assume); the sensor's lever arm for one that follows the base.
+    """
+    gt, b = log.ground_truth, log.beacon
+    t_gt = gt["t"].to_numpy(dtype=float)
+    t = b["t"].to_numpy(dtype=float)
+    k = np.clip(np.searchsorted(t_gt, t), 1, len(t_gt) - 1)
+    k -= (t - t_gt[k - 1]) < (t_gt[k] - t)
+    ok = scored_mask(gt, t)
+    ref = gt[["x", "y", "theta"]].to_numpy(dtype=float)[k][ok]
+    fx = b[["x", "y", "theta"]].to_numpy(dtype=float)[ok]
+    c, s = np.cos(ref[:, 2]), np.sin(ref[:, 2])
+    dx, dy = fx[:, 0] - ref[:, 0], fx[:, 1] - ref[:, 1]
+    return {
+        "forward_m": float(np.median(c * dx + s * dy)),
+        "left_m": float(np.median(-s * dx + c * dy)),
+        "heading_rad": float(np.median(wrap_angle(fx[:, 2] - ref[:, 2]))),
+        "fixes": int(ok.sum()),
+    }
 
 
 def write_report(log_dir: str | Path, out: str | Path, timeout_s: int = 600) -> Path:

@@ -29,7 +29,13 @@ What the importer makes of it:
 
 Traps handled: ``beacon_map.csv`` is not ordered by id (looked up by id); rows that
 share a time are split between streams, not dropped; the camera's offset from the base
-is not stated (a zero mounting pose, noted in ``meta.toml``).
+is not stated: a zero mounting pose with ``[source] beacon_mount_stated = false``, so
+that :func:`indoorloc.report.prepare` estimates it from the log
+(:func:`indoorloc.calibration.mount.calibrate_mount`). The marker map and the SLAM pose
+place the robot where its camera is (``[source] reference_point = "beacon"``): at a zero
+mount the fixes sit 3 mm ahead of the SLAM pose in its own frame on average, while the
+odometry puts the camera about 13 cm behind the axle (the "Real robots" chapter measures
+both), so an estimate is scored at the camera's point.
 """
 
 from __future__ import annotations
@@ -174,7 +180,10 @@ def import_enmt482(src: Path) -> Log:
         "beacon_map.csv is not ordered by id: markers looked up by id",
         f"{len(data) - len(rows)} rows repeat a time (two markers seen): both sightings "
         "kept in beacon.csv, one row per time elsewhere",
-        "camera offset from the base frame not stated in the data: zero mounting pose assumed",
+        "camera offset from the base frame not stated in the data: zero mounting pose here, "
+        "beacon_mount_stated = false (estimated from the log by calibration.mount)",
+        "the marker map and the SLAM pose follow the camera's point, not the axle's: "
+        "reference_point = beacon",
         f"ground_truth.csv is the RTAB-Map SLAM pose, not ground truth: {int(jump.sum())} "
         f"jumps flagged (step off the odometry's by > {JUMP_M} m or {JUMP_RAD} rad)",
     ]
@@ -187,6 +196,8 @@ def import_enmt482(src: Path) -> Log:
             name="ENMT482 TurtleBot with fiducial markers",
             citation="enmt482data",
             reference="slam",
+            reference_point="beacon",
+            beacon_mount_stated=False,
             reference_jumps=int(jump.sum()),
         ),
     }
