@@ -5,6 +5,8 @@ KinematicLab` whose *true* robot differs from the nominal one:
 
 - :func:`umbmark_runs`: the UMBmark squares (Borenstein & Feng 1996), 5 each way;
 - :func:`protractor_turns`: the thesis's ten turns read off a protractor (Sec. 4.2);
+- :func:`ruled_line`: straight runs over a measured line, for the distance scale
+  (beyond the thesis: :mod:`indoorloc.calibration.distance`);
 - :func:`gyro_at_rest` and :func:`gyro_turns`: the gyro standing still (Sec. 4.3) and
   turning through known angles, on the gyro model of :mod:`indoorloc.sensors.gyro`.
 
@@ -44,6 +46,7 @@ __all__ = [
     "gyro_at_rest",
     "gyro_turns",
     "protractor_turns",
+    "ruled_line",
     "umbmark_runs",
 ]
 
@@ -229,6 +232,51 @@ def protractor_turns(
         true.append(theta[-1] - theta[0])
     true = np.array(true)
     return np.array(odo), true + rng.normal(0.0, protractor_std_rad, true.size)
+
+
+def ruled_line(
+    robot_true: DiffDriveParams,
+    robot_nominal: DiffDriveParams,
+    length_m: float = 3.0,
+    runs: int = 3,
+    ruler_std_m: float = 0.002,
+    seed: int = 0,
+    slip: SlipParams | None = None,
+    drive: DriveParams | None = None,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Straight runs of a believed ``length_m``: odometry and ruler distances (m).
+
+    The robot drives forward what its nominal model says is ``length_m`` (equal wheel
+    travel), ``runs`` times with a pause between; odometry is the mean wheel travel from
+    the ticks (Eq. 1-2), the ruler reads the true displacement plus a Gaussian reading
+    error of ``ruler_std_m`` (three lengths of a 1 m rule, about 1 mm each). Returns
+    ``(odometry_m, ruler_m)`` for :func:`~indoorloc.calibration.distance.distance_scale`.
+    """
+    if not length_m > 0 or runs < 1:
+        raise ValueError(f"need length_m > 0 and runs >= 1, got {length_m}, {runs}")
+    drive = drive or DriveParams()
+    rng = np.random.default_rng([seed, 0x1E])
+    sim = _lab(robot_true, robot_nominal, seed, slip)
+    rate = sim.control_rate_hz
+    odo, true = [], []
+    for _ in range(runs):
+        w0 = sim.readings("wheels").iloc[-1]
+        g0 = sim.readings("ground_truth").iloc[-1]
+        sim.drive(
+            *_commands(length_m, length_m, robot_nominal, robot_nominal, drive.speed_m_s, rate)
+        )
+        sim.step(0.0, 0.0, round(drive.pause_s * rate))
+        w1 = sim.readings("wheels").iloc[-1]
+        g1 = sim.readings("ground_truth").iloc[-1]
+        du_l, du_r = wheel_travel_from_ticks(
+            w1["ticks_left"] - w0["ticks_left"],
+            w1["ticks_right"] - w0["ticks_right"],
+            robot_nominal,
+        )
+        odo.append(0.5 * float(du_l + du_r))
+        true.append(math.hypot(g1["x"] - g0["x"], g1["y"] - g0["y"]))
+    true = np.array(true)
+    return np.array(odo), true + rng.normal(0.0, ruler_std_m, true.size)
 
 
 def gyro_at_rest(
