@@ -437,8 +437,11 @@ def test_thesis_calibration_recovers_epsilon_of_the_simulated_robot():
 
     log = run_scenario("demo", seed=1)
     cal = thesis_calibration(log, seed=1)
+    # a turn on the spot is wheel travel over the wheelbase: epsilon carries the tyres'
+    # size as well (odometry overstates each wheel's travel by D_nom / D_true)
+    tyres = log.robot.wheel_diameter_m / LAB_ROBOT_TRUE.wheel_diameter_m
     assert cal.epsilon == pytest.approx(
-        LAB_ROBOT_TRUE.wheelbase_m / log.robot.wheelbase_m, rel=0.01
+        tyres * LAB_ROBOT_TRUE.wheelbase_m / log.robot.wheelbase_m, rel=0.01
     )
     assert abs(cal.gyro_bias_rad_s - math.radians(0.3)) < math.radians(0.2)
 

@@ -78,8 +78,9 @@ def test_within_2_m_of_the_projector_the_ekf_mission_ends_within_thesis_accuracy
 
 
 def test_odometry_with_a_miscalibrated_robot_drives_off_where_it_believes_it_is():
-    """Same loop, plain dead reckoning on a robot whose wheelbase is 4.5 % wider than
-    nominal: every turn is short by about 4.5 %, and the truth ends up beside the goal."""
+    """Same loop, plain dead reckoning on a robot whose wheelbase is 3.6 % wider than
+    nominal and whose tyres are 4.75 % smaller: every turn is short by about 8 %, and
+    the truth ends up beside the goal."""
     sim = KinematicLab(robot_true=LAB_ROBOT_TRUE, seed=3, start_pose=START)
     mission = Mission.along([(0.0, 0.0), (0.0, 0.5), (1.0, 0.5)], dwell_s=0.0, params=PARAMS)
     run = run_mission(sim, fusion.make("odometry", sim.to_log()), mission)
@@ -87,8 +88,11 @@ def test_odometry_with_a_miscalibrated_robot_drives_off_where_it_believes_it_is(
     final_est = run.estimated_poses[-1]
     assert np.hypot(*(final_est[:2] - [1.0, 0.5])) < PARAMS.goal_tolerance_m
     true_turn = angle_diff(run.true_poses[-1, 2], START[2])
-    # Commanded turn -90 deg; the truth turned less, by the wheelbase ratio.
-    ratio = PIONEER_3DX.wheelbase_m / LAB_ROBOT_TRUE.wheelbase_m
+    # Commanded turn -90 deg; the truth turned less: wheel travel shrinks with the
+    # tyres, and the wider wheelbase turns less for it.
+    ratio = (LAB_ROBOT_TRUE.wheel_diameter_m / PIONEER_3DX.wheel_diameter_m) * (
+        PIONEER_3DX.wheelbase_m / LAB_ROBOT_TRUE.wheelbase_m
+    )
     assert true_turn == pytest.approx(-math.pi / 2 * ratio, abs=math.radians(1.0))
 
 

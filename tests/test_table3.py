@@ -15,8 +15,9 @@ from indoorloc.experiments import table3 as t3
 from indoorloc.experiments.montecarlo import trial_seeds
 from indoorloc.experiments.navigation import ESTIMATOR_PARAMS
 from indoorloc.navigation.mission import Mission, run_mission
+from indoorloc.robot import PIONEER_3DX
 from indoorloc.simulation import make_simulator
-from indoorloc.simulation.scenarios import LAB_ROBOT_TRUE
+from indoorloc.simulation.scenarios import DISTANCE_SCALE_ERROR, LAB_ROBOT_TRUE
 
 
 def _frame(t, x, y=None, theta=None):
@@ -102,19 +103,25 @@ def test_fast_dwell_loop_drives_the_same_run_as_run_mission():
     assert wheels[0].equals(wheels[1])
 
 
-def test_experiment1_odometry_follows_the_wheel_size_difference():
-    # Driven straight on the truth, uncalibrated odometry turns by the tyres' difference:
-    # d_theta = d * r_nom (1/D_R - 1/D_L) * 2 / b_nom per metre (Eq. 1-7), so its lateral
-    # error is 0.5 * k * d^2 (the mean tyre is nominal: no scale error along the line).
+def test_experiment1_odometry_follows_the_wheel_sizes():
+    # Driven straight on the truth, uncalibrated odometry (Eq. 1-7) reads each wheel's
+    # travel d D_nom / D_wheel: its path is an arc of length d (1 + s), s the distance
+    # scale error, turning by k = D_nom (1/D_R - 1/D_L) / b_nom per true metre.
     trial = t3.experiment1_trial(trial_seeds(0, 1)[0], "y", methods=("odometry",), length_m=1.0)
-    nominal_d = 0.195
-    k = nominal_d * (1 / 0.1956 - 1 / 0.1944) / 0.330
+    nominal_d = PIONEER_3DX.wheel_diameter_m
+    dl, dr = LAB_ROBOT_TRUE.left_diameter_m, LAB_ROBOT_TRUE.right_diameter_m
+    s = nominal_d * (1 / dl + 1 / dr) / 2 - 1
+    k = nominal_d * (1 / dr - 1 / dl) / PIONEER_3DX.wheelbase_m
     f = t3.eq27_per_stop(trial, "odometry")
     d = f["travelled_m"].to_numpy()
     assert len(f) == 10 and d[-1] == pytest.approx(1.0, abs=0.005)
+    length, curvature = d * (1 + s), k / (1 + s)
+    along = np.sin(curvature * length) / curvature - d
+    across = (1 - np.cos(curvature * length)) / curvature
     far = d >= 0.5
-    # 3 %: the arc's sagitta vs 0.5 k d^2, and encoder ticks (0.07 mm) at 1 cm errors
-    assert f["error_m"].to_numpy()[far] == pytest.approx(0.5 * abs(k) * d[far] ** 2, rel=0.03)
+    # 1 %: encoder ticks (0.07 mm) and the follower's few-mm stops at 2-5 cm errors
+    assert f["error_m"].to_numpy()[far] == pytest.approx(np.hypot(along, across)[far], rel=0.01)
+    assert s == pytest.approx(DISTANCE_SCALE_ERROR, rel=1e-3)  # tyres split +/-0.3 %: 1e-5
 
 
 def test_cli_prints_the_issue_json_shape(cli, tmp_path, monkeypatch):
@@ -143,13 +150,14 @@ def test_unknown_experiment_is_a_clear_error():
 
 
 def test_repair_study_separates_the_bias_model_from_the_thinning():
-    log, drive = t3.experiment2_log(trial_seeds(0, 1)[0], corners=((0, 0), (0, 1.0)), dwell_s=2.0)
-    study = t3.repair_study(log, drive["stop_end_s"])
+    seed = trial_seeds(0, 1)[0]
+    log, drive = t3.experiment2_log(seed, corners=((0, 0), (0, 1.0)), dwell_s=2.0)
+    study = t3.repair_study(log, drive["stop_end_s"], seed)
     assert list(study.columns) == ["all fixes", "one per 5 cm of travel"]
     # the first column is each filter's trial score, the second the registered repair's
     # for the coloured filter: the same Eq. 27 means over the same stops
     names = ["ekf", *t3.THINNED]
-    trial = t3.score_log(log, drive["stop_end_s"], names)
+    trial = t3.score_log(log, drive["stop_end_s"], t3.calibrated_methods(log, seed, names))
     for m, (row, col) in zip(
         names, [("ekf", "all fixes"), ("ekf_coloured", "one per 5 cm of travel")], strict=True
     ):

@@ -42,6 +42,7 @@ from ..robot import PIONEER_3DX, DiffDriveParams
 from .world import LabWorld, thesis_lab, umbmark_hall
 
 __all__ = [
+    "DISTANCE_SCALE_ERROR",
     "LAB_ROBOT_TRUE",
     "SCENARIOS",
     "Scenario",
@@ -51,16 +52,33 @@ __all__ = [
     "run_scenario",
 ]
 
+DISTANCE_SCALE_ERROR = 0.0475
+"""How far the nominal wheel diameter overstates the lab robot's effective rolling
+diameter, as a fraction: read off the thesis's own Table 3. On experiment 1's straight
+lines gyrodometry holds the heading (the gyro) and its error is then only along the
+track, the distance scale times the distance: a constant error % of distance, which is
+what the thesis reports for it (4.5-5 %, the narrowest band of the table; 4.75 % is its
+centre). The thesis calibrated the wheelbase alone (Sec. 4.2: "the radius of the two
+wheels are assumed to be the same", and nominal), so nothing removed such an error; a
+loaded tyre rolls on a smaller radius than its nominal one. Table 3's sign is not
+known (it reports magnitudes); the tyres are taken to be the smaller."""
+
+_EFFECTIVE_DIAMETER_M = PIONEER_3DX.wheel_diameter_m / (1.0 + DISTANCE_SCALE_ERROR)
+
 LAB_ROBOT_TRUE = PIONEER_3DX.with_(
-    wheel_diameter_left_m=0.1944,
-    wheel_diameter_right_m=0.1956,
+    wheel_diameter_m=_EFFECTIVE_DIAMETER_M,
+    wheel_diameter_left_m=_EFFECTIVE_DIAMETER_M * (1.0 - 0.003),
+    wheel_diameter_right_m=_EFFECTIVE_DIAMETER_M * (1.0 + 0.003),
     wheelbase_m=0.342,
 )
-"""The robot the lab really has: tyres 0.6 % apart in diameter (E_d = 1.006) and an
-effective wheelbase 3.6 % wider than the nominal 0.330 m (E_b = 1.036). Large enough
-that uncalibrated odometry errs by several per cent of the distance, as the thesis saw
-(Sec. 4.9.3), and UMBmark has something to find; small enough for UMBmark's
-small-angle formulas to hold."""
+"""The robot the lab really has: effective tyre diameters :data:`DISTANCE_SCALE_ERROR`
+below the nominal 0.195 m, 0.6 % apart (E_d = 1.006), and an effective wheelbase 3.6 %
+wider than the nominal 0.330 m (E_b = 1.036). Large enough that uncalibrated odometry
+errs by several per cent of the distance, as the thesis saw (Sec. 4.9.3), and UMBmark
+has something to find; small enough for UMBmark's small-angle formulas to hold. The
+common scale is invisible to UMBmark (a square driven on odometry closes whatever the
+size of the wheels) and to the protractor turns; a measured straight line finds it
+(:func:`~indoorloc.calibration.procedures.ruled_line`)."""
 
 
 @dataclass(frozen=True)
