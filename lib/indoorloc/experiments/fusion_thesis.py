@@ -12,7 +12,9 @@ localize. The calibration is done the thesis's way on the same simulated robot:
   so it must be measured in the same session; the thesis's 20 s stops give plenty).
 
 The thesis applies epsilon only (equal wheel radii assumed, Sec. 4.2), so ``c_left`` and
-``c_right`` stay 1 here.
+``c_right`` stay 1 there. :func:`full_calibration` is ours: the same, plus the
+odometry's distance scale from straight runs over a measured 3 m line
+(:mod:`indoorloc.calibration.distance`), which the thesis's procedure cannot see.
 """
 
 from __future__ import annotations
@@ -35,6 +37,7 @@ __all__ = [
     "THESIS_METHODS",
     "THESIS_TABLE3_PCT",
     "calibrated",
+    "full_calibration",
     "run_methods",
     "score",
     "simulated_run",
@@ -99,6 +102,32 @@ def thesis_calibration(log: Log, seed: int = 0) -> Calibration:
     )
     eps = epsilon_least_squares(odo, ref, PROTRACTOR_STD_RAD).epsilon
     return replace(gyro_bias_calibration(log), epsilon=eps)
+
+
+RULED_LINE_M = 3.0
+"""Length of the measured line for the distance scale: the thesis's 3 m ruled y axis."""
+RULER_STD_M = 0.002
+"""Reading error of a 3 m distance with a 1 m metal rule (three readings of ~1 mm)."""
+
+
+def full_calibration(log: Log, seed: int = 0) -> Calibration:
+    """:func:`thesis_calibration` plus the distance scale from three runs of a ruled line.
+
+    The scale ``c`` goes to both wheels; epsilon is multiplied by it too, because the
+    protractor fitted epsilon to turns computed with the nominal wheels, and a turn on
+    the spot is wheel travel over ``D epsilon`` (Eq. 8).
+    """
+    from ..calibration.distance import distance_scale
+    from ..calibration.procedures import ruled_line
+    from ..robot import DiffDriveParams
+
+    thesis = thesis_calibration(log, seed)
+    true = DiffDriveParams.from_dict(log.meta["source"]["robot_true"])
+    odo, ruler = ruled_line(
+        true, log.robot, RULED_LINE_M, ruler_std_m=RULER_STD_M, seed=seed + 2000
+    )
+    c = distance_scale(odo, ruler, RULER_STD_M).scale
+    return replace(thesis, epsilon=thesis.epsilon * c, c_left=c, c_right=c)
 
 
 def gyro_bias_calibration(log: Log) -> Calibration:

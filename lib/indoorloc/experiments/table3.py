@@ -21,7 +21,10 @@ Experiment 2 (Sec. 4.9.2, Fig. 41)
 
 Both follow the thesis's order of work: calibrate first, the thesis's way
 (:func:`~indoorloc.experiments.fusion_thesis.thesis_calibration`: epsilon from ten
-protractor turns, the gyro bias from standing still), then localize. In experiment 2
+protractor turns, the gyro bias from standing still), then localize. Our filters
+(:data:`OURS`) get our calibration, which adds the odometry's distance scale from a
+measured line (:func:`~indoorloc.experiments.fusion_thesis.full_calibration`); the
+thesis's methods keep the thesis's. In experiment 2
 the estimator that drives must be calibrated before the robot moves, so the run begins
 with :data:`PRE_STANDSTILL_S` at rest for the gyro's bias (thesis Sec. 4.3); the
 methods scored afterwards read the calibration of the whole log, as in experiment 1.
@@ -48,7 +51,7 @@ from scipy import stats
 
 from ..evaluation import json_safe
 from . import register
-from .fusion_thesis import THESIS_METHODS, calibrated, thesis_calibration
+from .fusion_thesis import THESIS_METHODS, calibrated, full_calibration, thesis_calibration
 from .montecarlo import run_trials, trial_seeds
 
 __all__ = [
@@ -57,9 +60,11 @@ __all__ = [
     "EXP1_LINES",
     "METHODS",
     "MIN_TRAVEL_M",
+    "OURS",
     "aggregate",
     "animate_experiment2",
     "animated_estimates",
+    "calibrated_methods",
     "displacement",
     "drive_mission",
     "eq27_per_stop",
@@ -99,6 +104,10 @@ EXP2_DWELL_S = 20.0
 THINNED = ("ekf_coloured_thinned",)
 """Scored on experiment 2 only: our repaired EKF, which applies one beacon fix per
 :data:`~indoorloc.fusion.ekf.THINNED_FIX_PARAMS`'s ``min_fix_travel_m`` of wheel travel."""
+OURS = ("ekf", *THINNED)
+"""Our filters: scored on the log calibrated by
+:func:`~indoorloc.experiments.fusion_thesis.full_calibration` (the thesis's calibration
+and the distance scale); every other method reads the thesis's calibration."""
 WITHIN_M = 2.0
 """Northstar's "optimum field of view" (thesis Sec. 4.9.3: 3-4 % within 2 m)."""
 FAR_M = 2.9
@@ -173,6 +182,16 @@ def score_log(log, stop_end_s, methods) -> dict:
     return out
 
 
+def calibrated_methods(log, seed: int, methods) -> dict:
+    """``methods`` for :func:`score_log`: the thesis's by name (the log's calibration),
+    :data:`OURS` built on the log with :func:`full_calibration` instead."""
+    from ..fusion import make
+
+    ours = [m for m in methods if m in OURS]
+    full = calibrated(log, full_calibration(log, seed)) if ours else None
+    return {m: make(m, full) if m in OURS else m for m in methods}
+
+
 # ------------------------------------------------------------------ experiment 1
 def experiment1_trial(
     seed: int, line: str, methods=METHODS, length_m: float = 3.0, engine: str = "kinematic"
@@ -191,7 +210,7 @@ def experiment1_trial(
     log = run_scenario(sc, seed=seed, engine=engine)
     log = calibrated(log, thesis_calibration(log, seed))
     ends = [t + EXP1_DWELL_S for t in log.meta["source"]["arrivals_t_s"]]
-    return {"line": line, **score_log(log, ends, methods)}
+    return {"line": line, **score_log(log, ends, calibrated_methods(log, seed, methods))}
 
 
 # ------------------------------------------------------------------ experiment 2
@@ -311,7 +330,7 @@ def experiment2_trial(
     corners = EXP2_CORNERS[:3] if quick else EXP2_CORNERS
     dwell = 2.0 if quick else EXP2_DWELL_S
     log, drive = experiment2_log(seed, driver, corners, dwell, engine)
-    out = score_log(log, drive["stop_end_s"], [*methods, *thinned])
+    out = score_log(log, drive["stop_end_s"], calibrated_methods(log, seed, [*methods, *thinned]))
     out["finished"] = bool(drive["finished"])
     out["duration_s"] = float(log.ground_truth["t"].iloc[-1])
     return out
@@ -355,8 +374,11 @@ def table3_configs(
     return exp2 + exp1
 
 
-def repair_study(log, stop_end_s, methods=("ekf", "ekf_coloured")) -> pd.DataFrame:
+def repair_study(log, stop_end_s, seed: int, methods=("ekf", "ekf_coloured")) -> pd.DataFrame:
     """Mean Eq. 27 error (%) of EKFs on ``log`` applying every fix and fewer fixes.
+
+    The filters are ours, so they read :func:`full_calibration` (with ``seed``, the
+    trial's).
 
     Separates the two parts of the repair for a filter that treats Northstar's bias as
     white noise: a model of the bias (``ekf_coloured``) and fewer copies of it (each
@@ -366,6 +388,7 @@ def repair_study(log, stop_end_s, methods=("ekf", "ekf_coloured")) -> pd.DataFra
     from ..fusion import make
     from ..fusion.ekf import THINNED_FIX_PARAMS
 
+    log = calibrated(log, full_calibration(log, seed))
     step_m = THINNED_FIX_PARAMS.min_fix_travel_m
     spaced = {m: make(m, log, params=THINNED_FIX_PARAMS) for m in methods}
     cols = {"all fixes": list(methods), f"one per {100 * step_m:g} cm of travel": spaced}
