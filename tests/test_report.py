@@ -20,14 +20,17 @@ from indoorloc.evaluation import associate, evaluate
 from indoorloc.fusion import localize, make
 from indoorloc.fusion.ekf import apply_command_calibration, calibrate_commands
 from indoorloc.fusion.smoother import smooth
-from indoorloc.geometry import wrap_angle
+from indoorloc.geometry import compose, wrap_angle
 from indoorloc.logs import Log, read_log
 from indoorloc.report import (
     JUMP_MARGIN_S,
     JUMP_MERGE_S,
     applicable_methods,
+    error_by_fix_age,
+    fix_offset_from_reference,
     jump_spans,
     reference_std_m,
+    reported_track,
     scored_mask,
     scored_rpe,
 )
@@ -243,3 +246,45 @@ def test_reference_std_recovers_the_error_of_a_noisy_reference():
     assert abs(reference_std_m(gt, e) - 0.1) < 0.005
     # an exact reference: the NEES is 3 already (to its sampling error), nothing to grant
     assert reference_std_m(gt.assign(x=truth[:, 0], y=truth[:, 1]), e) < 0.01
+
+
+def _circle(n=201, dt=0.1):
+    t = np.arange(n) * dt
+    th = 0.2 * t
+    return pd.DataFrame({"t": t, "x": np.cos(th), "y": np.sin(th), "theta": th + np.pi / 2})
+
+
+def test_error_by_fix_age_bins_the_error_by_time_since_the_last_fix():
+    gt = _circle()
+    fix_t = np.array([0.0, 0.0, 10.0])  # two sightings at once count as one fix
+    beacon = pd.DataFrame({"t": fix_t, "x": 0.0, "y": 0.0, "theta": 0.0})
+    log = Log({"format_version": 1}, {"ground_truth": gt, "beacon": beacon})
+    age = gt["t"] - np.where(gt["t"] >= 10.0, 10.0, 0.0)
+    est = gt.copy()
+    est["x"] += 0.01 * age  # the error grows by 1 cm per second since the fix
+    table = error_by_fix_age(log, est, edges_s=(0.0, 5.0, math.inf))
+    assert table["rows"].tolist() == [100, 101]  # 0-5 s and 10-15 s; the rest
+    young = age[age < 5.0]
+    assert table["ate_rmse_m"].iloc[0] == pytest.approx(0.01 * np.sqrt(np.mean(young**2)))
+    assert table["share_of_sq_error"].sum() == pytest.approx(1.0)
+    assert table["heading_rms_deg"].max() < 1e-9
+    assert table["nees_mean"].isna().all()  # the estimate has no covariance
+
+
+def test_fix_offset_and_reported_track_follow_the_sensor_point():
+    gt = _circle()
+    mount = (-0.13, 0.02, 0.01)
+    fixes = gt.copy()
+    fixes[["x", "y", "theta"]] = compose(gt[["x", "y", "theta"]].to_numpy(), mount)
+    log = Log({"format_version": 1}, {"ground_truth": gt, "beacon": fixes})
+    off = fix_offset_from_reference(log)
+    assert (off["forward_m"], off["left_m"], off["heading_rad"]) == pytest.approx(mount)
+    # a reference that follows the sensor: an estimate of the base is moved to it
+    meta = {
+        "format_version": 1,
+        "source": {"reference_point": "beacon"},
+        "sensors": {"beacon": {"mount": {"x_m": -0.13, "y_m": 0.02, "theta_rad": 0.01}}},
+    }
+    moved = reported_track(Log(meta, log.streams), gt)
+    assert np.abs(moved[["x", "y"]].to_numpy() - fixes[["x", "y"]].to_numpy()).max() < 1e-12
+    assert reported_track(log, gt) is gt  # a reference of the base: left alone

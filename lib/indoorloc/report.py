@@ -15,7 +15,8 @@ What the "Real robots" chapter and ``indoorloc report`` share:
   at the point the reference follows (``[source] reference_point``: the base, or the
   beacon sensor's point for a SLAM pose built from the same camera);
 * :func:`held_out`: the mount calibrated on one half of a log, scored on the other;
-* :func:`fix_offset_from_reference`: where the fixes sit relative to the reference pose.
+* :func:`fix_offset_from_reference`: where the fixes sit relative to the reference pose;
+* :func:`error_by_fix_age`: where an estimate's error comes from, by time since the last fix.
 
 :func:`write_report` executes the analysis notebook (``reports/analysis.md``, shipped with
 the package) on a log with papermill and writes it as one self-contained HTML file.
@@ -23,6 +24,7 @@ the package) on a log with papermill and writes it as one self-contained HTML fi
 
 from __future__ import annotations
 
+import itertools
 import math
 import tempfile
 from dataclasses import dataclass
@@ -53,6 +55,7 @@ __all__ = [
     "Analysis",
     "analyse",
     "applicable_methods",
+    "error_by_fix_age",
     "fix_offset_from_reference",
     "held_out",
     "plot_errors",
@@ -328,6 +331,50 @@ def held_out(log: Log, methods=("ekf_scale",), split_s: float | None = None) -> 
             "nees_mean": float(np.sum(n * g["nees_mean"]) / n.sum()), "rows": int(n.sum()),
         })  # fmt: skip
     return pd.concat([table, pd.DataFrame(pooled)], ignore_index=True)
+
+
+AGE_EDGES_S = (0.0, 0.5, 2.0, 10.0, 30.0, math.inf)
+"""Default bins of :func:`error_by_fix_age` (s since the last absolute reading)."""
+
+
+def error_by_fix_age(log: Log, estimate: pd.DataFrame, edges_s=AGE_EDGES_S) -> pd.DataFrame:
+    """An estimate's error on the scored rows, binned by the time since the last fix.
+
+    The fixes are ``log``'s beacon readings, else its landmark sightings. Per bin: the
+    rows, their position RMSE and share of the total squared position error, the RMS
+    heading error (deg) and the mean NEES. Online, the error should grow with the age of
+    the last fix (dead reckoning between fixes); a NEES that is high right after fixes
+    says that the filter trusts them more than the reference does.
+    """
+    fixes = log.beacon if log.beacon is not None else log.landmark_obs
+    if fixes is None or log.ground_truth is None:
+        raise ValueError("error_by_fix_age needs a reference and beacon or landmark readings")
+    gt = log.ground_truth
+    a = associate(gt, estimate)
+    tf = np.unique(fixes["t"].to_numpy(dtype=float))
+    k = np.searchsorted(tf, a.t_s, side="right") - 1
+    age = np.where(k >= 0, a.t_s - tf[np.maximum(k, 0)], math.inf)
+    keep = scored_mask(gt, a.t_s)
+    err2 = a.position_error_m**2
+    n = np.full(len(a.t_s), math.nan)
+    ok = np.isfinite(a.cov).all(axis=(1, 2))
+    n[ok] = nees(a)
+    total = err2[keep].sum()
+    rows = []
+    for lo, hi in itertools.pairwise(edges_s):
+        b = keep & (age >= lo) & (age < hi)
+        rows.append({
+            "since last fix (s)": f"{lo:g}-{hi:g}",
+            "rows": int(b.sum()),
+            "ate_rmse_m": float(np.sqrt(err2[b].mean())) if b.any() else math.nan,
+            "share_of_sq_error": float(err2[b].sum() / total) if total > 0 else math.nan,
+            "heading_rms_deg": (
+                math.degrees(float(np.sqrt(np.mean(a.heading_error_rad[b] ** 2))))
+                if b.any() else math.nan
+            ),
+            "nees_mean": float(np.nanmean(n[b])) if np.isfinite(n[b]).any() else math.nan,
+        })  # fmt: skip
+    return pd.DataFrame(rows).set_index("since last fix (s)")
 
 
 def fix_offset_from_reference(log: Log) -> dict:
