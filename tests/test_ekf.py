@@ -223,6 +223,13 @@ def test_ticks_odometry_and_speeds_agree():
     # one tick is 16 um of rim travel: quantised counts move the estimate by < 1 mm
     d = by_ticks.set_index("t").loc[base.t[common], xy].to_numpy() - base[common][xy].to_numpy()
     assert np.abs(d).max() < 1e-3
+    # the wheel scales of [calibration] apply to either source: the robot's v and omega
+    # are its nominal wheels' speeds (a P3-DX server reports them so)
+    cal = {**log.meta, "calibration": {"c_left": 0.95, "c_right": 0.96, "epsilon": 1.02}}
+    scaled_w = localize(Log(cal, log.streams), "ekf")
+    scaled_o = localize(Log(cal, {**other, "odometry": odo}), "ekf")
+    assert np.abs(scaled_o[xy].to_numpy() - scaled_w[xy].to_numpy()).max() < 1e-9
+    assert np.abs(scaled_o[xy].to_numpy() - base[xy].to_numpy()).max() > 0.01
 
 
 def test_scale_factor_state_finds_the_gyro_scale_error():

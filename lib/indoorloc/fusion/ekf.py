@@ -494,9 +494,14 @@ class EKF(Estimator):
 
     # --- motion ------------------------------------------------------------------------
     def on_odometry(self, t_s: float, d: dict):
-        # Like wheel speeds: the sample stands for the interval it ends.
-        self._v = float(d["v"])
-        self._w_wheels = float(d["omega"]) / self.calibration["epsilon"]
+        # Like wheel speeds: the sample stands for the interval it ends. The robot
+        # computed v and omega with its nominal wheels: back to wheel speeds for the
+        # calibration's wheel scales (as MotionSource.odometry does), then Eq. 8.
+        cal = self.calibration
+        half = 0.5 * float(d["omega"]) * self.robot.wheelbase_m
+        vl, vr = (float(d["v"]) - half) * cal["c_left"], (float(d["v"]) + half) * cal["c_right"]
+        self._v = 0.5 * (vl + vr)
+        self._w_wheels = (vr - vl) / cal["wheelbase_m"]
         s = self.params.stationary_speed_m_s
         self._stationary = abs(self._v) < s and abs(self._w_wheels * self.robot.wheelbase_m) < s
         half = 0.5 * self._w_wheels * self.calibration["wheelbase_m"]
