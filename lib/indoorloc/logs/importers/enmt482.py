@@ -33,7 +33,7 @@ is not stated: a zero mounting pose with ``[source] beacon_mount_stated = false`
 that :func:`indoorloc.report.prepare` estimates it from the log
 (:func:`indoorloc.calibration.mount.calibrate_mount`). The marker map and the SLAM pose
 place the robot where its camera is (``[source] reference_point = "beacon"``): at a zero
-mount the fixes sit 3 mm ahead of the SLAM pose in its own frame on average, while the
+mount the fixes sit within 5 mm of the SLAM pose in its own frame (median), while the
 odometry puts the camera about 13 cm behind the axle (the "Real robots" chapter measures
 both), so an estimate is scored at the camera's point.
 """
