@@ -69,14 +69,38 @@ def test_aggregate_gives_the_seed_averages_and_a_student_t_interval():
         configs.append({"experiment": "experiment2", "seed": seed})
         results.append(_trial([[0.1, 0.0], [1.0, 0.0]], [0.1, 1.0], [[0.1, 0.5], [1.0, err]]))
         means.append(100 * err)
-    out = t3.aggregate(results, configs)
-    assert set(out) == {"experiment2"}
-    e = out["experiment2"]["m"]["error_pct"]
-    assert set(e) == {"min", "max", "mean", "ci95"}
     half = stats.t.ppf(0.975, 1) * np.std(means, ddof=1) / math.sqrt(2)
-    assert e["mean"] == pytest.approx(3.5)
-    assert e["min"] == e["max"] == pytest.approx(3.5)
-    assert e["ci95"] == pytest.approx([3.5 - half, 3.5 + half])
+    for reading in t3.READINGS:
+        out = t3.aggregate(results, configs, reading=reading)
+        assert set(out) == {"experiment2"}
+        e = out["experiment2"]["m"]["error_pct"]
+        assert set(e) == {"min", "max", "mean", "ci95"}
+        assert e["mean"] == pytest.approx(3.5)
+        assert e["ci95"] == pytest.approx([3.5 - half, 3.5 + half])
+        if reading == "stops":  # each seed's one counted stop: its min is its max
+            assert e["min"] == e["max"] == pytest.approx(3.5)
+        else:  # one run per seed, read at its end: the range is over seeds
+            assert [e["min"], e["max"]] == pytest.approx([2.0, 5.0])
+    with pytest.raises(ValueError, match="reading"):
+        t3.aggregate(results, configs, reading="middle")
+
+
+def test_end_reading_scores_each_line_once_and_northstar_at_its_marks():
+    # three lines of one session, stops at 1, 2 and 3 m; errors 1 and 4 cm at the first
+    # two, 6, 9 or 15 cm at the end (2, 3, 5 % of the 3 m travelled)
+    stops = [[0.0, 1.0], [0.0, 2.0], [0.0, 3.0]]
+    configs = [{"experiment": "experiment1", "seed": 0}] * 3
+    results = []
+    for k, end_err in enumerate((0.06, 0.09, 0.15)):
+        trial = _trial(stops, [1.0, 2.0, 3.0], [[0.0, 1.01], [0.0, 2.04], [0.0, 3.0 + end_err]])
+        trial["methods"]["northstar"] = trial["methods"]["m"]
+        trial["line"] = "xyd"[k]
+        results.append(trial)
+    out = t3.aggregate(results, configs, reading="end")["experiment1"]
+    e = out["m"]["error_pct"]
+    assert [e["min"], e["mean"], e["max"]] == pytest.approx([2.0, 10 / 3, 5.0])
+    assert out["northstar_within_2m"]["error_pct"]["mean"] == pytest.approx(2.0)  # 4 cm / 2 m
+    assert out["northstar_at_3m"]["error_pct"]["mean"] == pytest.approx(10 / 3)
 
 
 def test_one_seed_has_no_interval():
@@ -176,3 +200,20 @@ def test_error_by_mark_takes_the_median_over_seeds_at_each_mark():
     marks = t3.error_by_mark(trials, "m")
     assert marks["from_origin_m"].tolist() == pytest.approx([1.0, 2.0])
     assert marks["error_m"].tolist() == pytest.approx([0.02, 0.04])
+
+
+def test_gyro_residual_study_replays_with_the_bias_off_by_the_residual():
+    seed = trial_seeds(0, 1)[0]
+    log, drive = t3.experiment2_log(seed, corners=((0, 0), (0, 1.0), (1.0, 1.0)), dwell_s=2.0)
+    ends = drive["stop_end_s"]
+    study = t3.gyro_residual_study([log], [ends], [0.0, math.radians(0.5)], reading="stops")
+    assert list(study.columns) == ["gyrodometry", "method2"]
+    assert study.index.tolist() == pytest.approx([0.0, 0.5])
+    trial = t3.score_log(log, ends, ["gyrodometry"])
+    f = t3.eq27_per_stop(trial, "gyrodometry")
+    at_zero = f.loc[f["travelled_m"] >= t3.MIN_TRAVEL_M, "error_pct"].mean()
+    assert study.loc[0.0, "gyrodometry"] == pytest.approx(at_zero, rel=1e-12)
+    # half a degree per second over a minute of run turns the heading by tens of degrees
+    assert study.iloc[1]["gyrodometry"] > 3 * study.iloc[0]["gyrodometry"]
+    end = t3.gyro_residual_study([log], [ends], [0.0], reading="end")
+    assert end.loc[0.0, "gyrodometry"] == pytest.approx(f["error_pct"].iloc[-1], rel=1e-12)

@@ -29,11 +29,22 @@ the estimator that drives must be calibrated before the robot moves, so the run 
 with :data:`PRE_STANDSTILL_S` at rest for the gyro's bias (thesis Sec. 4.3); the
 methods scored afterwards read the calibration of the whole log, as in experiment 1.
 
-Scoring (thesis Eq. 27) at each stop: ``100 |true - mean estimate| / distance
-travelled``, the distance being the true path's length up to the stop. Stops before
-:data:`MIN_TRAVEL_M` of travel are left out. Per seed a method gets the min,
-mean and max over its stops (experiment 1: over the three lines); over seeds,
-:func:`aggregate` averages each and gives a 95 % Student-t interval for the mean.
+Scoring (thesis Eq. 27): ``100 |true - mean estimate| / distance travelled``, the
+distance being the true path's length. :func:`aggregate` reads it two ways
+(:data:`READINGS`):
+
+``"end"``, the thesis's reading
+    Eq. 27 divides by the *total* distance travelled, and Table 3 gives Northstar
+    "within 2 m" and "at 3 m": each run is scored once, where it ends. Experiment 1 has
+    three runs per session (the lines): a method's min, mean and max are over them;
+    Northstar "within 2 m" is each line read at its 2 m mark, "at 3 m" at its end.
+    Experiment 2 has one run per seed: its min and max are over seeds.
+``"stops"``, ours, stricter
+    Every stop after :data:`MIN_TRAVEL_M` of travel, each divided by the travel up to
+    it; per seed a method gets the min, mean and max over its stops (experiment 1: over
+    the three lines pooled).
+
+Either way a method's mean over seeds comes with a 95 % Student-t interval.
 
 Trials run through :func:`~indoorloc.experiments.montecarlo.run_trials` (any executor,
 cached); :func:`table3` is ``indoorloc run table3 --seeds N --json``.
@@ -61,6 +72,8 @@ __all__ = [
     "METHODS",
     "MIN_TRAVEL_M",
     "OURS",
+    "READINGS",
+    "TABLE3_METHODS",
     "aggregate",
     "animate_experiment2",
     "animated_estimates",
@@ -72,6 +85,8 @@ __all__ = [
     "experiment1_trial",
     "experiment2_log",
     "experiment2_trial",
+    "gyro_residual_study",
+    "ranking_from",
     "repair_study",
     "score_log",
     "stop_statistics",
@@ -399,6 +414,39 @@ def repair_study(log, stop_end_s, seed: int, methods=("ekf", "ekf_coloured")) ->
     return pd.DataFrame(out)
 
 
+def gyro_residual_study(
+    logs, stop_ends, residuals_rad_s, methods=("gyrodometry", "method2"), reading: str = "end"
+) -> pd.DataFrame:
+    """Mean Eq. 27 error (%) of gyro-aided methods when the bias subtracted is off.
+
+    The thesis subtracted one constant, 0.3 deg/s, measured once (Sec. 4.3); what it
+    left of each session's bias is not reported. Each log (calibrated, with its stop
+    ends) is replayed with ``residual`` added to its calibration's gyro bias, so the
+    methods integrate that much residual rate. Returns the mean over logs of Eq. 27 in
+    ``reading`` (:data:`READINGS`), one row per residual (deg/s, the index) and one
+    column per method.
+    """
+    if reading not in READINGS:
+        raise ValueError(f"reading must be one of {READINGS}, not {reading!r}")
+    from ..fusion.odometry import Calibration
+
+    rows = {}
+    for res in residuals_rad_s:
+        per = {m: [] for m in methods}
+        for log, ends in zip(logs, stop_ends, strict=True):
+            cal = Calibration.from_meta(log.meta)
+            off = calibrated(log, replace(cal, gyro_bias_rad_s=cal.gyro_bias_rad_s + res))
+            trial = score_log(off, ends, methods)
+            for m in methods:
+                per[m].append(
+                    _run_end(trial, m) if reading == "end" else _per_seed([trial], m)["mean"]
+                )
+        rows[math.degrees(res)] = {m: float(np.mean(v)) for m, v in per.items()}
+    out = pd.DataFrame.from_dict(rows, orient="index")
+    out.index.name = "residual bias (deg/s)"
+    return out
+
+
 # ------------------------------------------------------------------ scoring
 def eq27_per_stop(trial: dict, method: str) -> pd.DataFrame:
     """Thesis Eq. 27 at every stop of a trial (all stops, before :data:`MIN_TRAVEL_M`).
@@ -444,10 +492,12 @@ def error_by_mark(trials: list[dict], method: str) -> pd.DataFrame:
     return out.sort_values("from_origin_m").reset_index()
 
 
-def _per_seed(trials: list[dict], method: str, where=None) -> dict | None:
+def _per_seed(
+    trials: list[dict], method: str, where=None, min_travel_m: float = MIN_TRAVEL_M
+) -> dict | None:
     """min, mean, max of Eq. 27 over one seed's stops (its trials pooled)."""
     frame = pd.concat([eq27_per_stop(t, method) for t in trials], ignore_index=True)
-    keep = frame["travelled_m"] >= MIN_TRAVEL_M
+    keep = frame["travelled_m"] >= min_travel_m
     if where is not None:
         keep &= where(frame)
     pct = frame.loc[keep, "error_pct"].to_numpy()
@@ -456,8 +506,34 @@ def _per_seed(trials: list[dict], method: str, where=None) -> dict | None:
     return {"min": float(pct.min()), "mean": float(pct.mean()), "max": float(pct.max())}
 
 
-def _over_seeds(per_seed: list[dict]) -> dict:
-    """Averages over seeds and a 95 % Student-t interval for the mean (NaN for one seed)."""
+def _run_end(
+    trial: dict, method: str, within_m: float | None = None, reach_m: float | None = None
+) -> float | None:
+    """Eq. 27 read once per run, at its last stop; with ``within_m``, at its last stop
+    within that travel (a line's 2 m mark); with ``reach_m``, only if the run got that
+    far (None otherwise: a run cut short)."""
+    f = eq27_per_stop(trial, method)
+    if within_m is not None:
+        f = f[f["travelled_m"] <= within_m + 0.05]
+    if not len(f) or (reach_m is not None and f["travelled_m"].iloc[-1] < reach_m):
+        return None
+    return float(f["error_pct"].iloc[-1])
+
+
+def _per_seed_end(trials: list[dict], method: str, **where) -> dict | None:
+    """min, mean, max of Eq. 27 over one seed's runs, each read at its end (:func:`_run_end`)."""
+    v = [e for t in trials if (e := _run_end(t, method, **where)) is not None]
+    if not v:
+        return None
+    return {"min": float(min(v)), "mean": float(np.mean(v)), "max": float(max(v))}
+
+
+def _over_seeds(per_seed: list[dict], range_over_seeds: bool = False) -> dict:
+    """Averages over seeds and a 95 % Student-t interval for the mean (NaN for one seed).
+
+    ``range_over_seeds``: min and max are the extremes of the seeds' means (one run per
+    seed) instead of the mean over seeds of each seed's min and max.
+    """
     means = np.array([p["mean"] for p in per_seed])
     n = means.size
     centre = float(means.mean())
@@ -465,9 +541,14 @@ def _over_seeds(per_seed: list[dict]) -> dict:
         half = float(stats.t.ppf(0.975, n - 1) * means.std(ddof=1) / math.sqrt(n))
     else:
         half = math.nan
+    if range_over_seeds:
+        lo, hi = float(means.min()), float(means.max())
+    else:
+        lo = float(np.mean([p["min"] for p in per_seed]))
+        hi = float(np.mean([p["max"] for p in per_seed]))
     return {
-        "min": float(np.mean([p["min"] for p in per_seed])),
-        "max": float(np.mean([p["max"] for p in per_seed])),
+        "min": lo,
+        "max": hi,
         "mean": centre,
         "ci95": [centre - half, centre + half],
     }
@@ -481,36 +562,81 @@ def _is_far(frame):
     return frame["from_origin_m"] >= FAR_M
 
 
-def aggregate(results: list[dict], configs: list[dict]) -> dict:
+READINGS = ("end", "stops")
+"""The two readings of Eq. 27 (module docstring): the thesis's, each run at its end,
+and ours, every stop."""
+
+
+def aggregate(results: list[dict], configs: list[dict], reading: str = "end") -> dict:
     """Table 3 from trial results: per experiment and method, Eq. 27's min, max, mean, ci95.
 
-    ``min`` / ``max`` are the mean over seeds of each run's smallest / largest error %
-    (the thesis's "Min to Max" of one run); ``mean`` the mean over seeds of each run's
-    mean error %, with ``ci95`` its 95 % t interval over seeds. Experiment 1 also gets
-    Northstar within 2 m of the origin and at 3 m (Table 3's two Northstar entries) as
+    ``reading`` is one of :data:`READINGS`. ``mean`` is the mean over seeds of each
+    seed's mean error %, with ``ci95`` its 95 % t interval over seeds; ``min`` / ``max``
+    the thesis's "Min to Max" (module docstring). Experiment 1 also gets Northstar
+    within 2 m of the origin and at 3 m (Table 3's two Northstar entries) as
     ``northstar_within_2m`` and ``northstar_at_3m``.
     """
+    if reading not in READINGS:
+        raise ValueError(f"reading must be one of {READINGS}, not {reading!r}")
     by_seed: dict[str, dict[int, list[dict]]] = {"experiment1": {}, "experiment2": {}}
     for cfg, res in zip(configs, results, strict=True):
         by_seed[cfg["experiment"]].setdefault(cfg["seed"], []).append(res)
+    if reading == "end":
+        score, near, far = _per_seed_end, {"within_m": WITHIN_M}, {"reach_m": FAR_M}
+    else:
+        score, near, far = _per_seed, {"where": _is_within}, {"where": _is_far}
     out: dict[str, dict] = {}
     for exp, seeds in by_seed.items():
         if not seeds:
             continue
         groups = list(seeds.values())
         methods = list(groups[0][0]["methods"])
+        spread = reading == "end" and exp == "experiment2"
         table = {}
         for m in methods:
-            per = [p for g in groups if (p := _per_seed(g, m))]
+            per = [p for g in groups if (p := score(g, m))]
             if per:
-                table[m] = {"error_pct": _over_seeds(per)}
+                table[m] = {"error_pct": _over_seeds(per, spread)}
         if exp == "experiment1" and "northstar" in methods:
-            for key, where in (("northstar_within_2m", _is_within), ("northstar_at_3m", _is_far)):
-                per = [p for g in groups if (p := _per_seed(g, "northstar", where))]
+            for key, kw in (("northstar_within_2m", near), ("northstar_at_3m", far)):
+                per = [p for g in groups if (p := score(g, "northstar", **kw))]
                 if per:
                     table[key] = {"error_pct": _over_seeds(per)}
         out[exp] = table
     return json_safe(out)
+
+
+TABLE3_METHODS = ("odometry", "gyrodometry", "northstar", "method1", "method2")
+"""The five methods of the thesis's Table 3, whose ranking the thesis claims."""
+
+
+def ranking_from(
+    results: list[dict], configs: list[dict], experiment: str, min_travel_m_values
+) -> pd.DataFrame:
+    """Mean Eq. 27 error (%) of Table 3's five methods, counting stops from each distance.
+
+    The thesis does not say from which stop its percentages count; near the start the
+    ratio divides by almost nothing, so the choice weighs most on the methods whose
+    error does not grow with the distance (Northstar, methods 1 and 2). One row per
+    first counted distance (m), one column per method (experiment 1's Northstar within
+    :data:`WITHIN_M`, as in Table 3); each entry the mean over seeds of each seed's mean.
+    """
+    groups: dict[int, list[dict]] = {}
+    for cfg, res in zip(configs, results, strict=True):
+        if cfg["experiment"] == experiment:
+            groups.setdefault(cfg["seed"], []).append(res)
+    where = _is_within if experiment == "experiment1" else None
+    rows = {}
+    for d in min_travel_m_values:
+        row = {}
+        for m in TABLE3_METHODS:
+            w = where if m == "northstar" else None
+            per = [p for g in groups.values() if (p := _per_seed(g, m, w, d))]
+            row[m] = float(np.mean([p["mean"] for p in per])) if per else math.nan
+        rows[float(d)] = row
+    out = pd.DataFrame.from_dict(rows, orient="index")
+    out.index.name = "first counted stop (m travelled)"
+    return out
 
 
 def displacement(trial: dict, method: str) -> dict:
@@ -573,10 +699,11 @@ def targets(table: dict) -> dict:
     The thesis's ranking, from the mean error % of each run: odometry is the worst of
     the thesis's Table 3 methods and method 2 the best (and better than method 1, the
     thesis's headline), in both experiments; Northstar
-    within 2 m beats Northstar at 3 m (experiment 1). Ours: the EKF's mean on
-    experiment 2 is <= 1 % and at most half of method 2's.
+    within 2 m beats Northstar at 3 m (experiment 1). Ours: each of :data:`OURS` in
+    the table (the plain EKF and the consistent one), its mean on experiment 2 <= 1 %
+    and at most half of method 2's.
     """
-    table_methods = ("odometry", "gyrodometry", "northstar", "method1", "method2")
+    table_methods = TABLE3_METHODS
     out = {}
     for exp in ("experiment1", "experiment2"):
         mean = {m: table[exp][m]["error_pct"]["mean"] for m in table_methods}
@@ -592,16 +719,21 @@ def targets(table: dict) -> dict:
         near = table["experiment1"]["northstar_within_2m"]["error_pct"]["mean"]
         far = table["experiment1"]["northstar_at_3m"]["error_pct"]["mean"]
         out["experiment1: northstar good within 2 m, poor at 3 m"] = (near < far, (near, far))
-    ekf = table["experiment2"]["ekf"]["error_pct"]["mean"]
     m2 = table["experiment2"]["method2"]["error_pct"]["mean"]
-    out["experiment2: ekf <= 1 %"] = (ekf <= 1.0, ekf)
-    out["experiment2: ekf <= method 2 / 2"] = (ekf <= m2 / 2.0, (ekf, m2))
+    for m in (m for m in OURS if m in table["experiment2"]):
+        ours = table["experiment2"][m]["error_pct"]["mean"]
+        out[f"experiment2: {m} <= 1 %"] = (ours <= 1.0, ours)
+        out[f"experiment2: {m} <= method 2 / 2"] = (ours <= m2 / 2.0, (ours, m2))
     return out
 
 
 @register("table3", "the thesis's experiments 1 and 2 over seeds: Table 3 with 95 % CIs")
 def table3(seed: int = 0, seeds: int = 1, quick: bool = False) -> dict:
-    """``{"experiment1": {method: {"error_pct": {min, max, mean, ci95}}}, "experiment2": ...}``."""
+    """``{"experiment1": {method: {"error_pct": {min, max, mean, ci95}}}, "experiment2": ...}``.
+
+    Eq. 27 as the thesis reads it (each run at its end); :func:`aggregate` with
+    ``reading="stops"`` gives ours.
+    """
     configs = table3_configs(seed, seeds, quick)
     results = run_trials(table3_trial, configs, desc="table3")
     return aggregate(results, configs)
