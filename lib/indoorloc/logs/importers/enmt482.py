@@ -22,6 +22,10 @@ What the importer makes of it:
     mean ``d^2 / (var_1 + var_2)`` of 0.85, 1.04, 0.78 for x, y, theta), so no
     range-dependent term is added; column ``range`` (distance to the marker) is kept
     for estimators that want one.
+``meta.toml`` ``[sensors.beacon.markers]``
+    the map of the markers seen (pose and 3x3 covariance of each,
+    :func:`indoorloc.fusion.marker_map.marker_table`), for a filter that carries each
+    marker's map error as a state (:class:`indoorloc.fusion.marker_map.MarkerMapEKF`).
 ``ground_truth.csv``
     the SLAM pose, one row per time, with ``jump = 1`` where its step disagrees with the
     on-board odometry's step by more than :data:`JUMP_M` or :data:`JUMP_RAD` (the
@@ -45,6 +49,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from ...fusion.marker_map import marker_table
 from ...geometry import compose, inverse, relative, wrap_angle
 from ..io import Log
 from . import read_table, source_meta
@@ -92,6 +97,19 @@ def _camera_cov(marker: np.ndarray, rel: np.ndarray, cov: np.ndarray) -> np.ndar
     J[:, 0, 2] = -s * b[:, 0] - c * b[:, 1]
     J[:, 1, 2] = c * b[:, 0] - s * b[:, 1]
     return J @ cov @ J.transpose(0, 2, 1)
+
+
+def _map_covariances(rows: pd.DataFrame) -> np.ndarray:
+    """The markers' 3x3 map covariances (N, 3, 3) from ``beacon_map.csv``'s columns."""
+    c = rows
+    return np.stack(
+        [
+            np.column_stack([c["c00"], c["c01"], c["c02"]]),
+            np.column_stack([c["c01"], c["c11"], c["c12"]]),
+            np.column_stack([c["c02"], c["c12"], c["c22"]]),
+        ],
+        axis=1,
+    )
 
 
 def import_enmt482(src: Path) -> Log:
@@ -142,15 +160,7 @@ def import_enmt482(src: Path) -> Log:
     if unknown:
         raise ValueError(f"{map_path}: no marker {unknown} (seen in {data_path.name})")
     marker = bmap.loc[ids, ["x", "y", "theta"]].to_numpy()
-    c = bmap.loc[ids]
-    mcov = np.stack(
-        [
-            np.column_stack([c["c00"], c["c01"], c["c02"]]),
-            np.column_stack([c["c01"], c["c11"], c["c12"]]),
-            np.column_stack([c["c02"], c["c12"], c["c22"]]),
-        ],
-        axis=1,
-    )
+    mcov = _map_covariances(bmap.loc[ids])
     rel = seen[["beacon_x", "beacon_y", "beacon_theta"]].to_numpy()
     cam = compose(marker, inverse(rel))
     ccov = _camera_cov(marker, rel, mcov)
@@ -177,7 +187,8 @@ def import_enmt482(src: Path) -> Log:
         "beacon.csv: camera pose in the map from each marker sighting, "
         "marker_in_map (+) inverse(marker_in_camera); variances from the marker map "
         "covariance (first order), which explains the spread of simultaneous sightings",
-        "beacon_map.csv is not ordered by id: markers looked up by id",
+        "beacon_map.csv is not ordered by id: markers looked up by id; the markers seen "
+        "are in meta.toml [sensors.beacon.markers] (pose and covariance)",
         f"{len(data) - len(rows)} rows repeat a time (two markers seen): both sightings "
         "kept in beacon.csv, one row per time elsewhere",
         "camera offset from the base frame not stated in the data: zero mounting pose here, "
@@ -187,8 +198,19 @@ def import_enmt482(src: Path) -> Log:
         f"ground_truth.csv is the RTAB-Map SLAM pose, not ground truth: {int(jump.sum())} "
         f"jumps flagged (step off the odometry's by > {JUMP_M} m or {JUMP_RAD} rad)",
     ]
+    seen_ids = sorted(set(ids.tolist()))
+    markers = bmap.loc[seen_ids]
     meta = {
-        "sensors": {"beacon": {"mount": {"x_m": 0.0, "y_m": 0.0, "theta_rad": 0.0}}},
+        "sensors": {
+            "beacon": {
+                "mount": {"x_m": 0.0, "y_m": 0.0, "theta_rad": 0.0},
+                "markers": marker_table(
+                    seen_ids,
+                    markers[["x", "y", "theta"]].to_numpy(),
+                    _map_covariances(markers),
+                ),
+            }
+        },
         "source": source_meta(
             "enmt482",
             [data_path, map_path],

@@ -1,0 +1,191 @@
+"""Fiducial fixes whose marker map errs: the map error of each marker as filter states.
+
+A fiducial fix (the ENMT482 TurtleBot's, :mod:`indoorloc.logs.importers.enmt482`) is the
+camera's pose computed from a sighting of marker ``j`` and that marker's pose in a map,
+
+    z_k = m_hat_j (+) inverse(s_k),        m_hat_j = m_j + e_j,
+
+with ``s_k`` the marker's pose in the camera frame and ``m_hat_j`` the mapped pose, wrong
+by ``e_j``. To first order about the true camera pose ``c_k``,
+
+    z_k = c_k + J_k e_j + v_k,        J_k = d(m (+) b) / d m = [[1, 0, -(z_y - m_y)],
+                                                              [0, 1,  (z_x - m_x)],
+                                                              [0, 0,  1]],
+
+(the marker's heading error swings the camera about the marker: the lever arm from the
+marker to the camera), ``v_k`` the sighting's own noise. ``e_j`` is the same in every
+fix from marker ``j``: a filter that takes the fixes' total spread ``J_k Sigma_j J_k^T``
+as independent noise (``ekf_scale`` with its ``fix_var_factor``) believes that a run of
+sightings of one marker averages ``e_j`` away, and is overconfident right after it.
+
+:class:`MarkerMapEKF` carries ``e_j`` (3 states per marker of the map) next to the
+:class:`~indoorloc.fusion.ekf.ScaleEKF` states: state augmentation for correlated
+measurement errors (Bar-Shalom, Li & Kirubarajan 2001, Sec. 8.3; the map-error states
+of Smith, Self & Cheeseman's stochastic map, 1990), with
+
+* prior ``e_j ~ N(0, (1 - w) Sigma_j)``, ``Sigma_j`` the marker's covariance in
+  ``beacon_map.csv`` (``[sensors.beacon.markers]`` in meta.toml) and ``w`` the share of it
+  that is new in every sighting (:attr:`MarkerErrorParams.white_frac`);
+* dynamics ``e_j <- phi e_j``, ``phi = exp(-dt / tau)``, with process noise
+  ``(1 - phi^2)(1 - w) Sigma_j`` (first-order Gauss-Markov, stationary at the prior); the
+  default ``tau = inf`` is a constant map error, the model of a map that does not move;
+* measurement ``z_k = h(x) + J_k e_j + v_k``, ``H = [H_pose, 0, ..., J_k, ..., 0]``,
+  ``R = w J_k Sigma_j J_k^T`` (the fix's innovation is gated, its heading reflections
+  tested and its clock shifted as :class:`~indoorloc.fusion.ekf.EKF` does).
+
+Each sighting thus observes ``pose + e_j``; the odometry links the poses between
+sightings of different markers, so that the filter learns the markers' errors and does
+not count repeated sightings of one marker as new information about the pose. A fix with
+no marker id, or from a marker the map does not list, is a white fix, as in
+:class:`~indoorloc.fusion.ekf.ScaleEKF`.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from .base import register_method
+from .ekf import SCALE_EKF_PARAMS, ScaleEKF, _StatePassingEKF, beacon_model
+
+__all__ = ["MarkerErrorParams", "MarkerMapEKF", "marker_map", "marker_table"]
+
+_COV_KEYS = ("c00", "c01", "c02", "c11", "c12", "c22")
+"""A marker's covariance in ``[sensors.beacon.markers.<id>]``: the upper triangle."""
+
+
+@dataclass(frozen=True)
+class MarkerErrorParams:
+    """How :class:`MarkerMapEKF` splits a fix's stated error into shared and new parts."""
+
+    white_frac: float = 0.1
+    """Share of the stated per-sighting variance that is new in every sighting (the
+    rest is the marker's shared error). On ENMT482 two sightings of one marker within
+    0.3 s, carried onto each other by the odometry (no reference pose), differ by
+    0.2-0.3 of their stated spread (robust variance; the chapter measures it): 0.1,
+    an upper share, leaves the filter no less careful than that."""
+    corr_time_s: float = math.inf
+    """Correlation time of a marker's error (s): infinite for a constant map error; a
+    finite one lets a marker's error decorrelate, as a sighting error that follows the
+    viewpoint does."""
+
+    def __post_init__(self):
+        if not 0.0 < self.white_frac < 1.0:
+            raise ValueError(f"white_frac must be in (0, 1), found {self.white_frac!r}")
+        if not self.corr_time_s > 0.0:
+            raise ValueError(f"corr_time_s must be positive, found {self.corr_time_s!r}")
+
+
+def marker_table(ids, poses, covs) -> dict:
+    """``[sensors.beacon.markers]`` for meta.toml: id -> x_m, y_m, theta_rad, c00..c22.
+
+    ``poses`` (N, 3) are the markers' map poses, ``covs`` (N, 3, 3) their covariances.
+    """
+    out = {}
+    for i, p, c in zip(ids, np.asarray(poses, float), np.asarray(covs, float), strict=True):
+        entry = {"x_m": float(p[0]), "y_m": float(p[1]), "theta_rad": float(p[2])}
+        for key in _COV_KEYS:
+            entry[key] = float(c[int(key[1]), int(key[2])])
+        out[str(int(i))] = entry
+    return out
+
+
+def marker_map(meta: dict) -> dict[int, tuple[np.ndarray, np.ndarray]]:
+    """The marker map of a log's meta: id -> (map position (2,), covariance (3, 3)).
+
+    Empty when the log has no ``[sensors.beacon.markers]`` table. A covariance that is
+    not symmetric positive definite raises ``ValueError`` naming the marker.
+    """
+    table = ((meta or {}).get("sensors", {}).get("beacon", {}) or {}).get("markers", {})
+    out = {}
+    for key, m in table.items():
+        c = [float(m[k]) for k in _COV_KEYS]
+        cov = np.array([[c[0], c[1], c[2]], [c[1], c[3], c[4]], [c[2], c[4], c[5]]])
+        if np.linalg.eigvalsh(cov)[0] <= 0.0:
+            raise ValueError(f"meta.toml: sensors.beacon.markers.{key}: covariance not positive")
+        out[int(key)] = (np.array([float(m["x_m"]), float(m["y_m"])]), cov)
+    return out
+
+
+@register_method("ekf_marker")
+class MarkerMapEKF(ScaleEKF):
+    """:class:`~indoorloc.fusion.ekf.ScaleEKF` plus each fiducial marker's map error as
+    three states, so that a marker's repeated sightings are not independent fixes.
+
+    Parameters
+    ----------
+    robot, meta, params, landmarks, odometry_scale
+        As for :class:`~indoorloc.fusion.ekf.ScaleEKF`; the marker map comes from
+        ``meta`` (:func:`marker_map`).
+    errors : MarkerErrorParams
+        The split of each sighting's stated error, and the errors' correlation time.
+    """
+
+    def __init__(self, robot=None, meta=None, params=None, landmarks=None,
+                 odometry_scale=None, errors: MarkerErrorParams | None = None):  # fmt: skip
+        self.errors = errors or MarkerErrorParams()
+        super().__init__(robot, meta, params or SCALE_EKF_PARAMS, landmarks, odometry_scale)
+        self.markers = marker_map(self.meta)
+        self.i_marker = {j: self.n_state + 3 * k for k, j in enumerate(sorted(self.markers))}
+        self.n_state += 3 * len(self.markers)
+        self.kf = _StatePassingEKF(self.n_state, 1)
+        self.kf.x = np.zeros(self.n_state)
+
+    def start(self, t_s: float, pose0, cov0=None) -> None:
+        super().start(t_s, pose0, cov0)
+        x, P = np.array(self.kf.x), np.array(self.kf.P)
+        x[7:] = 0.0  # ScaleEKF starts every state past the bias at a scale of 1
+        shared = 1.0 - self.errors.white_frac
+        for j, i in self.i_marker.items():
+            P[i : i + 3, i : i + 3] = shared * self.markers[j][1]
+        self.kf.x, self.kf.P = x, P
+
+    def marker_error(self, marker_id: int) -> np.ndarray:
+        """Current estimate of marker ``marker_id``'s map error (x_m, y_m, theta_rad)."""
+        i = self.i_marker[int(marker_id)]
+        return self.kf.x[i : i + 3].copy()
+
+    def _predict(self, dt: float, dP: float, w: float, gyro: bool, q_th: float) -> None:
+        super()._predict(dt, dP, w, gyro, q_th)
+        tau = self.errors.corr_time_s
+        if not self.markers or math.isinf(tau):
+            return  # a constant map error: F = I and Q = 0 on its states
+        phi = math.exp(-dt / tau)
+        i0 = 7
+        x, P, F = self.kf.x, self.kf.P, self.kf.F
+        x[i0:] *= phi
+        P[i0:, :] *= phi
+        P[:, i0:] *= phi
+        F[i0:, :] *= phi  # the step's transition, as the RTS smoother reads it
+        shared = (1.0 - self.errors.white_frac) * (1.0 - phi * phi)
+        for j, i in self.i_marker.items():
+            P[i : i + 3, i : i + 3] += shared * self.markers[j][1]
+        self.kf.x_prior, self.kf.P_prior = x.copy(), P.copy()
+
+    def on_beacon(self, t_s: float, d: dict):
+        j = d.get("beacon_id")
+        if j is None or not math.isfinite(float(j)) or int(j) not in self.i_marker:
+            return super().on_beacon(t_s, d)
+        self._advance(t_s)
+        if not self._fix_due():
+            return False
+        i = self.i_marker[int(j)]
+        m_xy, sigma = self.markers[int(j)]
+        (px, py, pth), H = beacon_model(self._x, self.beacon_mount)
+        zx, zy, dth = self._delayed_fix_shift(t_s, float(d["x"]), float(d["y"]), pth)
+        J = np.array([[1.0, 0.0, m_xy[1] - zy], [0.0, 1.0, zx - m_xy[0]], [0.0, 0.0, 1.0]])
+        total = J @ sigma @ J.T
+        R = self.errors.white_frac * total
+        ex, ey, eth = J @ self.kf.x[i : i + 3]
+        Hn = np.zeros((3, self.n_state))
+        Hn[:, :4] = H
+        Hn[:, i : i + 3] = J
+        r_th, ambiguous = self._heading_residual(float(d["theta"]), pth + eth - dth, R[2, 2])
+        innov = np.array([zx - px - ex, zy - py - ey, r_th])
+        if ambiguous or not self.params.use_beacon_heading:
+            ok = self._update(t_s, "beacon", innov[:2], Hn[:2], R[:2, :2])
+        else:
+            ok = self._update(t_s, "beacon", innov, Hn, R)
+        return self._fix_outcome(ok, zx, zy, float(d["theta"]), total)
