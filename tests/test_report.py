@@ -27,6 +27,7 @@ from indoorloc.report import (
     JUMP_MERGE_S,
     applicable_methods,
     error_by_fix_age,
+    fix_error_correlation,
     fix_offset_from_reference,
     jump_spans,
     reference_std_m,
@@ -48,6 +49,9 @@ def test_report_on_the_sample_log_is_one_self_contained_page(tmp_path):
         timeout=120,
     )
     assert run.returncode == 0, run.stderr
+    # stderr holds the command's one line and nothing from the kernel (no TCP warning:
+    # it talks over IPC; no log of its shutdown)
+    assert run.stderr.splitlines() == [f"{SAMPLE}: report -> {out}"]
     html = out.read_text(encoding="utf-8")
     # trajectories, errors against the reference, NEES/NIS: three embedded figures
     assert len(re.findall(r'src="data:image/png;base64,', html)) >= 3
@@ -288,3 +292,51 @@ def test_fix_offset_and_reported_track_follow_the_sensor_point():
     moved = reported_track(Log(meta, log.streams), gt)
     assert np.abs(moved[["x", "y"]].to_numpy() - fixes[["x", "y"]].to_numpy()).max() < 1e-12
     assert reported_track(log, gt) is gt  # a reference of the base: left alone
+
+
+def _fix_log(error_of_marker, n_markers=4, n=800, dt=0.5, seed=0):
+    """Fixes of ``n_markers`` markers every ``dt`` s, each erring by its own process
+    ``error_of_marker(rng, n)`` (n, 3) in units of the stated std (0.1 m, 0.05 rad)."""
+    rng = np.random.default_rng(seed)
+    gt = _circle(n=n, dt=dt)
+    std = np.array([0.1, 0.1, 0.05])
+    frames = []
+    for j in range(n_markers):
+        f = gt.copy()
+        f[["x", "y", "theta"]] += error_of_marker(rng, n) * std
+        f["var_x"], f["var_y"], f["var_theta"], f["beacon_id"] = *std**2, j
+        frames.append(f)
+    beacon = pd.concat(frames).sort_values("t", kind="stable")
+    return Log({"format_version": 1}, {"ground_truth": gt, "beacon": beacon})
+
+
+def test_fix_error_correlation_reads_a_shared_and_a_decorrelating_error():
+    tau_s = 2.0
+    phi = math.exp(-0.5 / tau_s)
+
+    def markov(rng, n):  # unit-variance first-order Gauss-Markov at 0.5 s steps
+        e = np.empty((n, 3))
+        e[0] = rng.standard_normal(3)
+        for k in range(1, n):
+            e[k] = phi * e[k - 1] + math.sqrt(1 - phi * phi) * rng.standard_normal(3)
+        return e
+
+    def shared(rng, n):  # a constant map error holding 80 % of the variance
+        return math.sqrt(0.8) * rng.standard_normal(3) + math.sqrt(0.2) * rng.standard_normal(
+            (n, 3)
+        )
+
+    edges = (0.0, 1.0, 30.0, math.inf)
+    gm = fix_error_correlation(_fix_log(markov), edges)
+    # lags 0.5 and 1 s: (e^-0.25 + e^-0.5) / 2 = 0.69; 4 markers x 400 s / 2 s of
+    # independent samples put the sampling error near 0.03
+    assert gm.loc["0-1", ["corr_x", "corr_y", "corr_theta"]].to_numpy() == pytest.approx(
+        0.5 * (phi + phi * phi), abs=0.1
+    )
+    assert np.abs(gm.loc["30-inf", ["corr_x", "corr_y", "corr_theta"]].to_numpy()).max() < 0.1
+    const = fix_error_correlation(_fix_log(shared, n_markers=40, n=100), edges)
+    # every lag: the shared share; 40 markers' draws make it 0.8 to about +-0.15
+    assert const.loc["30-inf", ["corr_x", "corr_y", "corr_theta"]].to_numpy() == pytest.approx(
+        0.8, abs=0.15
+    )
+    assert gm.loc["0-1", "pairs"] == 4 * (799 + 798)

@@ -16,6 +16,7 @@ What the "Real robots" chapter and ``indoorloc report`` share:
   beacon sensor's point for a SLAM pose built from the same camera);
 * :func:`held_out`: the mount calibrated on one half of a log, scored on the other;
 * :func:`fix_offset_from_reference`: where the fixes sit relative to the reference pose;
+* :func:`fix_error_correlation`: whether a marker's fixes share their error, by lag;
 * :func:`error_by_fix_age`: where an estimate's error comes from, by time since the last fix.
 
 :func:`write_report` executes the analysis notebook (``reports/analysis.md``, shipped with
@@ -56,6 +57,7 @@ __all__ = [
     "analyse",
     "applicable_methods",
     "error_by_fix_age",
+    "fix_error_correlation",
     "fix_offset_from_reference",
     "held_out",
     "plot_errors",
@@ -377,6 +379,56 @@ def error_by_fix_age(log: Log, estimate: pd.DataFrame, edges_s=AGE_EDGES_S) -> p
     return pd.DataFrame(rows).set_index("since last fix (s)")
 
 
+FIX_LAG_EDGES_S = (0.0, 0.3, 1.0, 3.0, 10.0, 30.0, math.inf)
+"""Default bins of :func:`fix_error_correlation` (s between two sightings of one marker)."""
+
+
+def fix_error_correlation(log: Log, edges_s=FIX_LAG_EDGES_S) -> pd.DataFrame:
+    """How the errors of two fixes from one marker correlate, against the lag between them.
+
+    Each fix's error against the reference (interpolated at the fix's time; scored rows
+    only), divided by the fix's stated std (``var_x``, ``var_y``, ``var_theta``), is
+    paired with that of every later fix from the same marker (``beacon_id``); per lag bin
+    and axis, the correlation of the pairs (both orders, so it is symmetric). A marker
+    map error shared by every sighting keeps it near 1 at every lag; errors that follow
+    the viewpoint fall with the lag. For a reference that follows the fix sensor's
+    point (``[source] reference_point = "beacon"``), as ENMT482's does.
+    """
+    gt, b = log.ground_truth, log.beacon
+    need = ("beacon_id", "var_x", "var_y", "var_theta")
+    if gt is None or b is None or any(c not in b for c in need):
+        raise ValueError(f"fix_error_correlation needs a reference and beacon columns {need}")
+    t = b["t"].to_numpy(dtype=float)
+    tg = gt["t"].to_numpy(dtype=float)
+    th = np.unwrap(gt["theta"].to_numpy(dtype=float))
+    ref = np.column_stack(
+        [np.interp(t, tg, gt["x"]), np.interp(t, tg, gt["y"]), np.interp(t, tg, th)]
+    )
+    e = b[["x", "y", "theta"]].to_numpy(dtype=float) - ref
+    e[:, 2] = wrap_angle(e[:, 2])
+    z = e / np.sqrt(b[["var_x", "var_y", "var_theta"]].to_numpy(dtype=float))
+    keep = scored_mask(gt, t)
+    ids = b["beacon_id"].to_numpy()
+    lags, zi, zj = [], [], []
+    for j in np.unique(ids[keep]):
+        k = np.flatnonzero(keep & (ids == j))
+        a, c = np.triu_indices(len(k), 1)
+        lags.append(np.abs(t[k[c]] - t[k[a]]))
+        zi.append(z[k[a]])
+        zj.append(z[k[c]])
+    lag, zi, zj = np.concatenate(lags), np.concatenate(zi), np.concatenate(zj)
+    rows = []
+    for lo, hi in itertools.pairwise(edges_s):
+        m = (lag > lo) & (lag <= hi)
+        row = {"lag (s)": f"{lo:g}-{hi:g}", "pairs": int(m.sum())}
+        for axis, name in enumerate(("x", "y", "theta")):
+            u = np.concatenate([zi[m, axis], zj[m, axis]])
+            v = np.concatenate([zj[m, axis], zi[m, axis]])
+            row[f"corr_{name}"] = float(np.corrcoef(u, v)[0, 1]) if m.sum() > 2 else math.nan
+        rows.append(row)
+    return pd.DataFrame(rows).set_index("lag (s)")
+
+
 def fix_offset_from_reference(log: Log) -> dict:
     """Where ``log``'s beacon fixes sit relative to its reference pose, in the
     reference's own frame: median forward and left offset (m) and heading offset (rad)
@@ -402,6 +454,28 @@ def fix_offset_from_reference(log: Log) -> dict:
         "heading_rad": float(np.median(wrap_angle(fx[:, 2] - ref[:, 2]))),
         "fixes": int(ok.sum()),
     }
+
+
+KERNEL_ARGUMENTS = ("--IPKernelApp.log_level=CRITICAL",)
+"""Extra command-line arguments of the kernel :func:`write_report` starts. The kernel's
+own log is about its sockets and its shutdown (jupyter_client interrupts a kernel before
+it asks it to shut down, and a kernel caught inside a message handler then logs
+"KeyboardInterrupt caught in kernel" on stderr): nothing the report's reader can act on.
+Errors in the analysis itself come back as cell errors, which papermill raises."""
+
+
+def _local_kernel_config(tmp: Path):
+    """Kernel settings for :func:`write_report`: talk to the kernel over IPC sockets.
+
+    The kernel runs on this machine only, so Unix-domain sockets in the private
+    temporary directory (absolute paths: the kernel runs in another working directory)
+    serve as well as TCP on localhost; ipykernel warns on stderr about any TCP kernel
+    without CurveZMQ keys ("running over TCP without encryption"), and over IPC there
+    is nothing to warn about and no port that another user could reach.
+    """
+    from traitlets.config import Config
+
+    return Config({"KernelManager": {"transport": "ipc", "ip": str(tmp / "kernel")}})
 
 
 def write_report(log_dir: str | Path, out: str | Path, timeout_s: int = 600) -> Path:
@@ -432,6 +506,8 @@ def write_report(log_dir: str | Path, out: str | Path, timeout_s: int = 600) -> 
             log_output=False,
             execution_timeout=timeout_s,
             cwd=tmp,
+            config=_local_kernel_config(Path(tmp)),
+            extra_arguments=list(KERNEL_ARGUMENTS),
         )
         executed = nbformat.read(done, as_version=4)
     exporter = HTMLExporter(template_name="lab", embed_images=True, exclude_input=True)
