@@ -38,6 +38,13 @@ sightings of different markers, so that the filter learns the markers' errors an
 not count repeated sightings of one marker as new information about the pose. A fix with
 no marker id, or from a marker the map does not list, is a white fix, as in
 :class:`~indoorloc.fusion.ekf.ScaleEKF`.
+
+On ENMT482 the model does not hold (the "Real robots" chapter): against the SLAM pose a
+marker's fixes decorrelate within seconds and agree again on a later visit
+(:func:`indoorloc.report.fix_error_correlation`), the map's covariance being the spread
+of the sightings about that pose rather than the error of the mapped marker, and the
+filter's own innovations reject a constant map error (a quarter of the fixes gated
+out). :class:`~indoorloc.fusion.ekf.ScaleEKF` stays the chapter's filter for that log.
 """
 
 from __future__ import annotations
@@ -63,9 +70,9 @@ class MarkerErrorParams:
     white_frac: float = 0.1
     """Share of the stated per-sighting variance that is new in every sighting (the
     rest is the marker's shared error). On ENMT482 two sightings of one marker within
-    0.3 s, carried onto each other by the odometry (no reference pose), differ by
-    0.2-0.3 of their stated spread (robust variance; the chapter measures it): 0.1,
-    an upper share, leaves the filter no less careful than that."""
+    0.3 s, one carried onto the other by the odometry (no reference pose), differ by 4-8 %
+    of their summed stated variance (median-based, x, y and heading): 0.1 is the round
+    figure above that."""
     corr_time_s: float = math.inf
     """Correlation time of a marker's error (s): infinite for a constant map error; a
     finite one lets a marker's error decorrelate, as a sighting error that follows the
