@@ -10,7 +10,7 @@ from __future__ import annotations
 import pytest
 
 from indoorloc import datasets
-from indoorloc.report import analyse, fix_offset_from_reference, held_out
+from indoorloc.report import analyse, fix_error_correlation, fix_offset_from_reference, held_out
 
 
 def _log(name):
@@ -69,3 +69,23 @@ def test_enmt482_mount_held_out_on_the_other_half():
     assert both.loc["other half", "ate_rmse_m"] <= 0.10
     assert both.loc["other half", "ate_rmse_m"] < 0.85 * both.loc["stated", "ate_rmse_m"]
     assert both.loc["other half", "nees_mean"] < both.loc["stated", "nees_mean"]
+
+
+def test_enmt482_fixes_do_not_share_a_constant_marker_map_error():
+    """The marker map's covariance taken as a constant error of each marker
+    (``ekf_marker``): the log's own innovations reject it (19 % of the fixes gated out
+    at 99.9 %, against 0.6 % for ``ekf_scale``), and against the SLAM pose two sightings
+    of one marker more than 3 s apart have errors that do not correlate."""
+    log = _log("enmt482")
+    result = analyse(log, methods=["ekf_scale", "ekf_marker"], smoothed=())
+    gated = {}
+    for name, f in result.filters.items():
+        nis = f.nis_frame()
+        gated[name] = 1.0 - nis.loc[nis["stream"] == "beacon", "accepted"].mean()
+    assert gated["ekf_scale"] < 0.02 and gated["ekf_marker"] > 0.1
+    s = result.scores.astype(float)
+    assert s.loc["ekf_marker", "ate_rmse_m"] > s.loc["ekf_scale", "ate_rmse_m"]
+    corr = fix_error_correlation(log)
+    assert (corr.loc["0-0.3", ["corr_x", "corr_y", "corr_theta"]] > 0.4).all()
+    later = corr.loc[["3-10", "10-30", "30-inf"], ["corr_x", "corr_y", "corr_theta"]]
+    assert (later.to_numpy() < 0.1).all()

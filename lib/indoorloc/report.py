@@ -28,7 +28,7 @@ from __future__ import annotations
 import itertools
 import math
 import tempfile
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -82,9 +82,11 @@ NEEDS: dict[str, tuple[str, ...]] = {
     "method2": ("gyro", "beacon"),
     "ekf_coloured": ("beacon",),
     "ekf_coloured_thinned": ("beacon",),
+    "ekf_marker": ("beacon",),
 }
 """Streams a method needs beyond a motion stream (the thesis's switching methods need the
-gyro and Northstar; the coloured filter models Northstar's errors)."""
+gyro and Northstar; the coloured filter models Northstar's errors, the marker filter the
+map errors of fiducial fixes)."""
 
 SKIPPED = ("ekf_filterpy", "northstar")
 """Not run: the filterpy EKF is the same filter as ``ekf`` (its test reference), and the
@@ -198,6 +200,8 @@ class Analysis:
     scores: pd.DataFrame | None
     """One row per method: ATE, RPE, error %, NEES on the scored rows (None: no reference)."""
     scored_fraction: float
+    filters: dict[str, fusion.Estimator] = field(default_factory=dict)
+    """Each online method's estimator after the run (its NIS log, learnt states)."""
 
 
 def _subset(a: Association, keep: np.ndarray) -> Association:
@@ -264,16 +268,17 @@ def analyse(
     """
     ready, cal = prepare(log, mount)
     names = applicable_methods(ready) if methods is None else methods
-    estimates = {m: reported_track(ready, fusion.localize(ready, m)) for m in names}
+    filters = {m: fusion.make(m, ready) for m in names}
+    estimates = {m: reported_track(ready, fusion.localize(ready, f)) for m, f in filters.items()}
     for m in smoothed:
         if m in names:
             estimates[f"{m}+rts"] = reported_track(ready, smooth(ready, m))
     gt = ready.ground_truth
     if gt is None:
-        return Analysis(ready, cal, estimates, None, math.nan)
+        return Analysis(ready, cal, estimates, None, math.nan, filters)
     scores = pd.DataFrame({m: _score(gt, e) for m, e in estimates.items()}).T
     frac = float(scored_mask(gt, gt["t"].to_numpy()).mean())
-    return Analysis(ready, cal, estimates, scores, frac)
+    return Analysis(ready, cal, estimates, scores, frac, filters)
 
 
 def held_out(log: Log, methods=("ekf_scale",), split_s: float | None = None) -> pd.DataFrame:

@@ -43,7 +43,7 @@ On ENMT482 the model does not hold (the "Real robots" chapter): against the SLAM
 marker's fixes decorrelate within seconds and agree again on a later visit
 (:func:`indoorloc.report.fix_error_correlation`), the map's covariance being the spread
 of the sightings about that pose rather than the error of the mapped marker, and the
-filter's own innovations reject a constant map error (a quarter of the fixes gated
+filter's own innovations reject a constant map error (a fifth of the fixes gated
 out). :class:`~indoorloc.fusion.ekf.ScaleEKF` stays the chapter's filter for that log.
 """
 
