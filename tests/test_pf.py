@@ -98,3 +98,22 @@ def test_low_variance_resampler_copies_each_particle_n_w_times(w, seed):
     counts = np.bincount(idx, minlength=len(w))
     assert counts.sum() == len(w)
     assert np.all(np.abs(counts - len(w) * w) < 1.0 + 1e-9)
+
+
+def test_the_logs_calibration_corrects_the_motion_as_in_the_ekf():
+    # wheel scales and epsilon from [calibration], for either motion stream; the gyro's
+    # bias and scale too (the thesis's 0.3 deg/s only when the table has no bias)
+    meta = {"calibration": {"c_left": 0.9, "c_right": 0.95, "epsilon": 1.05,
+                            "gyro_bias_rad_s": 0.01, "gyro_scale": 1.02}}  # fmt: skip
+    pf = ParticleFilter(meta=meta, params=PFParams(n_particles=10, uniform_start=False))
+    pf.start(0.0, np.zeros(3))
+    b = pf.robot.wheelbase_m
+    pf.on_odometry(0.1, {"v": 0.2, "omega": 0.4})
+    vl, vr = 0.9 * (0.2 - 0.2 * b), 0.95 * (0.2 + 0.2 * b)
+    assert pf._v == pytest.approx(0.5 * (vl + vr), rel=1e-12)
+    assert pf._w_wheels == pytest.approx((vr - vl) / (1.05 * b), rel=1e-12)
+    pf.on_wheels(0.2, {"v_left": 0.2 - 0.2 * b, "v_right": 0.2 + 0.2 * b})
+    assert pf._v == pytest.approx(0.5 * (vl + vr), rel=1e-12)
+    assert pf.calibration["gyro_bias_rad_s"] == pytest.approx(0.01 / 1.02)
+    bare = ParticleFilter(meta={}, params=PFParams(n_particles=10))
+    assert bare.calibration["gyro_bias_rad_s"] == PFParams().gyro_bias_rad_s

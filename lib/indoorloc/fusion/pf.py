@@ -8,7 +8,8 @@ particle filter can. This one is augmented Monte Carlo localization (Thrun, Burg
 and Fox 2005, Table 8.3):
 
 * particles (x, y, theta) start uniform over the floor when no prior is given;
-* motion: the wheels' travel and the gyro's (bias-corrected) turn, accumulated in
+* motion: the wheels' travel and the gyro's (bias-corrected) turn, corrected by the
+  log's ``[calibration]`` table as the EKF corrects them, accumulated in
   plain floats between measurements and applied to all particles at once with noise of
   the accumulated variance (vectorised numpy: one draw per measurement, not per
   50 Hz sample);
@@ -35,7 +36,7 @@ import numpy as np
 
 from ..geometry import wrap_angle
 from .base import Estimator, register_method
-from .ekf import BeaconNoise, EKFParams, _landmark_map, sensor_mount
+from .ekf import BeaconNoise, EKFParams, _calibration, _landmark_map, sensor_mount
 
 __all__ = ["PFParams", "ParticleFilter", "low_variance_resample"]
 
@@ -56,7 +57,8 @@ class PFParams:
     motion_inflation: float = 4.0
     """Variance factor on the motion noise: keeps the particle cloud from collapsing."""
     gyro_bias_rad_s: float = math.radians(0.3)
-    """Subtracted from the gyro (the thesis's standstill calibration, Sec. 4.3)."""
+    """Subtracted from the gyro when the log's ``[calibration]`` gives no bias: the
+    thesis's constant (Sec. 4.3)."""
     beacon: BeaconNoise = field(default_factory=BeaconNoise)
     flip_prob: float = 0.2
     """Weight of the reflected heading in the beacon's heading mixture (Sec. 4.7.2)."""
@@ -113,6 +115,9 @@ class ParticleFilter(Estimator):
         self.landmarks = _landmark_map(landmarks)
         self.beacon_mount = sensor_mount(self.meta, "beacon")
         self.landmark_mount = sensor_mount(self.meta, "landmark_obs")
+        self.calibration = _calibration(self.meta, self.robot)
+        if "gyro_bias_rad_s" not in (self.meta or {}).get("calibration", {}):
+            self.calibration["gyro_bias_rad_s"] = self.params.gyro_bias_rad_s
 
     def start(self, t_s: float, pose0, cov0=None) -> None:
         p = self.params
@@ -172,9 +177,17 @@ class ParticleFilter(Estimator):
 
     # --- motion -------------------------------------------------------------------------
     def on_odometry(self, t_s: float, d: dict):
-        self._v, self._w_wheels = float(d["v"]), float(d["omega"])
-        self._stationary = self._v == 0.0 and self._w_wheels == 0.0
+        # the robot's v and omega are its nominal wheels' (EKF.on_odometry)
+        half = 0.5 * float(d["omega"]) * self.robot.wheelbase_m
+        self._set_wheel_speeds(float(d["v"]) - half, float(d["v"]) + half)
         self._advance(t_s)
+
+    def _set_wheel_speeds(self, vl: float, vr: float) -> None:
+        """Wheel speeds (nominal wheels) -> corrected travel rate and wheel yaw rate."""
+        cal = self.calibration
+        self._stationary = vl == 0.0 and vr == 0.0
+        vl, vr = vl * cal["c_left"], vr * cal["c_right"]
+        self._v, self._w_wheels = 0.5 * (vl + vr), (vr - vl) / cal["wheelbase_m"]
 
     def on_wheels(self, t_s: float, d: dict):
         r = self.robot
@@ -188,8 +201,7 @@ class ParticleFilter(Estimator):
             vr = (tr - prev[1]) * r.metres_per_tick_right / (t_s - t_prev)
         else:
             vl, vr = float(d["v_left"]), float(d["v_right"])
-        self._v, self._w_wheels = 0.5 * (vl + vr), (vr - vl) / r.wheelbase_m
-        self._stationary = vl == 0.0 and vr == 0.0
+        self._set_wheel_speeds(vl, vr)
         self._advance(t_s)
 
     def on_gyro(self, t_s: float, d: dict):
@@ -207,7 +219,8 @@ class ParticleFilter(Estimator):
         if self._stationary:
             dth, q_th = 0.0, 0.0
         elif self._w_gyro is not None and t_s - self._t_gyro <= q.gyro_timeout_s:
-            rate = self._w_gyro - p.gyro_bias_rad_s
+            cal = self.calibration
+            rate = self._w_gyro / cal["gyro_scale"] - cal["gyro_bias_rad_s"]
             dth = rate * dt
             q_th = (q.gyro_rate_var_rad2_s + q.gyro_scale_var_per_rad * abs(rate)) * dt
         else:
