@@ -44,6 +44,7 @@ from .calibration.mount import (
 )
 from .evaluation import Association, associate, evaluate, nees, rpe
 from .fusion.ekf import apply_command_calibration, calibrate_commands, sensor_mount
+from .fusion.marker_map import point_landmarks
 from .fusion.smoother import smooth
 from .geometry import wrap_angle
 from .logs import Log, read_log
@@ -261,18 +262,28 @@ def analyse(
     methods: list[str] | None = None,
     smoothed: tuple[str, ...] = SMOOTHED,
     mount: MountCalibration | str | None = "auto",
+    points: bool = False,
+    options: dict[str, dict] | None = None,
 ) -> Analysis:
     """Prepare ``log`` (``mount`` as for :func:`prepare`), run ``methods`` (default: every
     applicable one) online, and the ``smoothed`` ones among them offline too; score them
     all. The estimates are kept at the point the reference follows (:func:`reported_track`).
+
+    ``points``: the fiducial sightings as point landmarks instead of full-pose fixes
+    (:func:`~indoorloc.fusion.marker_map.point_landmarks`, after the mount is
+    calibrated). ``options``: keyword arguments of :func:`~indoorloc.fusion.make` per
+    method (e.g. ``{"ekf_scale": {"params": ...}}``), for the online and smoothed runs.
     """
     ready, cal = prepare(log, mount)
+    if points:
+        ready = point_landmarks(ready)
     names = applicable_methods(ready) if methods is None else methods
-    filters = {m: fusion.make(m, ready) for m in names}
+    kw = options or {}
+    filters = {m: fusion.make(m, ready, **kw.get(m, {})) for m in names}
     estimates = {m: reported_track(ready, fusion.localize(ready, f)) for m, f in filters.items()}
     for m in smoothed:
         if m in names:
-            estimates[f"{m}+rts"] = reported_track(ready, smooth(ready, m))
+            estimates[f"{m}+rts"] = reported_track(ready, smooth(ready, m, **kw.get(m, {})))
     gt = ready.ground_truth
     if gt is None:
         return Analysis(ready, cal, estimates, None, math.nan, filters)
@@ -281,14 +292,20 @@ def analyse(
     return Analysis(ready, cal, estimates, scores, frac, filters)
 
 
-def held_out(log: Log, methods=("ekf_scale",), split_s: float | None = None) -> pd.DataFrame:
+def held_out(
+    log: Log,
+    methods=("ekf_scale",),
+    split_s: float | None = None,
+    points: bool = False,
+    options: dict[str, dict] | None = None,
+) -> pd.DataFrame:
     """Mount calibration estimated on one half of ``log`` and scored on the other.
 
     The log is split at ``split_s`` (default: halfway through its fixes). For each half
     and each method, the filter runs online over the whole log with the mount from: the
     log's stated one (``"stated"``), the same half (``"same half"``, in-sample), the
     other half (``"other half"``, held out) and the whole log; ATE and NEES count only
-    the scored rows of that half.
+    the scored rows of that half. ``points`` and ``options`` as for :func:`analyse`.
 
     Returns
     -------
@@ -316,9 +333,12 @@ def held_out(log: Log, methods=("ekf_scale",), split_s: float | None = None) -> 
         }
         for source, cal in sources.items():
             ready, _ = prepare(log, cal)
+            if points:
+                ready = point_landmarks(ready)
             m = sensor_mount(ready.meta, "beacon")
             for method in methods:
-                est = reported_track(ready, fusion.localize(ready, method))
+                f = fusion.make(method, ready, **(options or {}).get(method, {}))
+                est = reported_track(ready, fusion.localize(ready, f))
                 s = _score(ready.ground_truth, est, window)
                 rows.append({
                     "scored half": half, "mount from": source, "method": method,

@@ -49,15 +49,30 @@ out). :class:`~indoorloc.fusion.ekf.ScaleEKF` stays the chapter's filter for tha
 
 from __future__ import annotations
 
+import copy
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
+import pandas as pd
 
+from ..logs import Log
 from .base import register_method
-from .ekf import SCALE_EKF_PARAMS, ScaleEKF, _StatePassingEKF, beacon_model
+from .ekf import SCALE_EKF_PARAMS, EKFParams, ScaleEKF, _StatePassingEKF, beacon_model, sensor_mount
 
-__all__ = ["MarkerErrorParams", "MarkerMapEKF", "marker_map", "marker_table"]
+__all__ = [
+    "MarkerErrorParams",
+    "MarkerMapEKF",
+    "marker_map",
+    "marker_table",
+    "point_landmarks",
+    "point_noise",
+    "point_noise_params",
+]
+
+POINT_COLUMNS = ("beacon_id", "rel_x", "rel_y")
+"""``beacon.csv`` columns :func:`point_landmarks` needs: the marker's id and its position
+in the camera frame (x forward, y left)."""
 
 _COV_KEYS = ("c00", "c01", "c02", "c11", "c12", "c22")
 """A marker's covariance in ``[sensors.beacon.markers.<id>]``: the upper triangle."""
@@ -196,3 +211,115 @@ class MarkerMapEKF(ScaleEKF):
         else:
             ok = self._update(t_s, "beacon", innov, Hn, R)
         return self._fix_outcome(ok, zx, zy, float(d["theta"]), total)
+
+
+def _sightings(log: Log):
+    b = log.beacon
+    if b is None or any(c not in b for c in POINT_COLUMNS):
+        raise ValueError(f"beacon.csv: point sightings need column(s) {', '.join(POINT_COLUMNS)}")
+    markers = marker_map(log.meta)
+    ids = b["beacon_id"].to_numpy(dtype=int)
+    unknown = sorted(set(ids.tolist()) - set(markers))
+    if unknown:
+        raise ValueError(f"meta.toml: sensors.beacon.markers: no marker {unknown} (in beacon.csv)")
+    return b, ids, markers
+
+
+def point_landmarks(log: Log) -> Log:
+    """A copy of a fiducial log whose sightings are point landmarks, not full-pose fixes.
+
+    Each row of ``beacon.csv`` (marker ``beacon_id`` at ``rel_x``, ``rel_y`` in the camera
+    frame) becomes a row of ``landmark_obs`` (range and bearing of the marker), and the
+    markers' mapped positions (``[sensors.beacon.markers]``) become ``landmarks``; the
+    ``beacon`` stream is dropped, so that no sighting counts twice. The camera's mount
+    is the beacon's (``[sensors.camera.mount]``, read by the EKF's landmark update);
+    ``[sensors.beacon]`` stays, so that an estimate is still reported at the camera's
+    point (:func:`indoorloc.report.reported_track`). The marker's orientation
+    (``rel_theta``, the mapped heading) is not used.
+    """
+    b, ids, markers = _sightings(log)
+    rel = b[["rel_x", "rel_y"]].to_numpy(dtype=float)
+    obs = pd.DataFrame(
+        {
+            "t": b["t"].to_numpy(dtype=float),
+            "landmark_id": ids,
+            "range": np.hypot(rel[:, 0], rel[:, 1]),
+            "bearing": np.arctan2(rel[:, 1], rel[:, 0]),
+        }
+    )
+    seen = sorted(set(ids.tolist()))
+    landmarks = pd.DataFrame(
+        {
+            "landmark_id": seen,
+            "x": [markers[j][0][0] for j in seen],
+            "y": [markers[j][0][1] for j in seen],
+        }
+    )
+    meta = copy.deepcopy(log.meta)
+    mx, my, mt = sensor_mount(meta, "beacon")
+    meta.setdefault("sensors", {})["camera"] = {"mount": {"x_m": mx, "y_m": my, "theta_rad": mt}}
+    source = meta.setdefault("source", {})
+    source["notes"] = [
+        *source.get("notes", []),
+        "landmark_obs.csv, landmarks.csv: every marker sighting as a point landmark (range "
+        "and bearing of the marker's position in the camera frame against its mapped "
+        "position; its orientation unused), in place of beacon.csv's full-pose fixes",
+    ]
+    streams = {k: v for k, v in log.streams.items() if k != "beacon"}
+    streams["landmark_obs"], streams["landmarks"] = obs, landmarks
+    return Log(meta, streams)
+
+
+def point_noise(log: Log) -> pd.DataFrame:
+    """Range and bearing std of each sighting that the marker map's stated covariance implies.
+
+    The position block ``S`` of marker ``j``'s covariance (``beacon_map.csv``: on
+    ENMT482 the spread of single sightings about the poses the map was built from, the
+    "Real robots" chapter finds) projected on the line of sight ``u`` (camera to marker,
+    in the map frame, from the sighting) and across it ``n``: ``std_range = sqrt(u' S u)``,
+    ``std_bearing = sqrt(n' S n) / range``. The heading terms, and with them the
+    heading-position cross terms, do not enter. Uses the log's data only.
+
+    Returns
+    -------
+    DataFrame
+        ``t``, ``landmark_id``, ``range``, ``std_range_m``, ``std_bearing_rad``.
+    """
+    b, ids, markers = _sightings(log)
+    rel = b[["rel_x", "rel_y"]].to_numpy(dtype=float)
+    r = np.hypot(rel[:, 0], rel[:, 1])
+    # the line of sight in the map frame: the bearing turned by the camera's heading as
+    # the fix states it (only the direction of the line matters, to a degree or two)
+    heading = b["theta"].to_numpy(dtype=float)
+    ang = heading + np.arctan2(rel[:, 1], rel[:, 0])
+    u = np.column_stack([np.cos(ang), np.sin(ang)])
+    n = np.column_stack([-u[:, 1], u[:, 0]])
+    S = np.stack([markers[j][1][:2, :2] for j in ids])
+    var_r = np.einsum("ni,nij,nj->n", u, S, u)
+    var_n = np.einsum("ni,nij,nj->n", n, S, n)
+    return pd.DataFrame(
+        {
+            "t": b["t"].to_numpy(dtype=float),
+            "landmark_id": ids,
+            "range": r,
+            "std_range_m": np.sqrt(var_r),
+            "std_bearing_rad": np.sqrt(var_n) / r,
+        }
+    )
+
+
+def point_noise_params(log: Log, base: EKFParams = SCALE_EKF_PARAMS) -> EKFParams:
+    """``base`` with the landmark noise of :func:`point_noise`'s median sighting.
+
+    The EKF's landmark update takes one range std (here constant:
+    ``landmark_range_rel = 0``) and one bearing std for every sighting; the medians over
+    the log's sightings stand for them. ``base``'s ``fix_var_factor`` (successive
+    sightings share their error) is kept.
+    """
+    s = point_noise(log)
+    return replace(
+        base,
+        landmark_range_std_m=float(np.median(s["std_range_m"])),
+        landmark_range_rel=0.0,
+        landmark_bearing_std_rad=float(np.median(s["std_bearing_rad"])),
+    )
