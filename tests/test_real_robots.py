@@ -10,7 +10,15 @@ from __future__ import annotations
 import pytest
 
 from indoorloc import datasets
-from indoorloc.report import analyse, fix_error_correlation, fix_offset_from_reference, held_out
+from indoorloc.fusion.marker_map import point_options
+from indoorloc.report import (
+    analyse,
+    error_by_fix_age,
+    fix_error_correlation,
+    fix_offset_from_reference,
+    held_out,
+    sighting_error,
+)
 
 
 def _log(name):
@@ -89,3 +97,29 @@ def test_enmt482_fixes_do_not_share_a_constant_marker_map_error():
     assert (corr.loc["0-0.3", ["corr_x", "corr_y", "corr_theta"]] > 0.4).all()
     later = corr.loc[["3-10", "10-30", "30-inf"], ["corr_x", "corr_y", "corr_theta"]]
     assert (later.to_numpy() < 0.1).all()
+
+
+def test_enmt482_point_sightings_against_full_pose_fixes():
+    """Each sighting as a point landmark (range and bearing; the marker's orientation
+    unused), with the noise the map's position covariance states. That noise is the
+    sightings' own spread about the SLAM pose (range: 6.0 cm stated, 6.1 measured);
+    online the points score 0.095 m against the fixes' 0.102 and carry a better heading
+    into the minute without a marker, but their NEES is higher (11.5 against 7.4), held
+    out they do no better, and smoothed worse (0.101 against 0.074 m)."""
+    log = _log("enmt482")
+    err = sighting_error(log)
+    stated, measured = err.loc["point: range (m)", ["stated_std", "robust_std"]]
+    assert abs(stated / measured - 1.0) < 0.1
+    opts = point_options(log)
+    pose = analyse(log, methods=["ekf_scale"])
+    pts = analyse(log, methods=["ekf_scale"], points=True, options=opts)
+    a, b = pose.scores.astype(float), pts.scores.astype(float)
+    assert b.loc["ekf_scale", "ate_rmse_m"] <= 0.10 < a.loc["ekf_scale", "ate_rmse_m"]
+    assert b.loc["ekf_scale", "nees_mean"] > 1.3 * a.loc["ekf_scale", "nees_mean"]
+    assert b.loc["ekf_scale+rts", "ate_rmse_m"] > 1.2 * a.loc["ekf_scale+rts", "ate_rmse_m"]
+    gap_pose = error_by_fix_age(pose.log, pose.estimates["ekf_scale"]).iloc[-1]
+    gap_pts = error_by_fix_age(pts.log, pts.estimates["ekf_scale"]).iloc[-1]
+    assert gap_pts["heading_rms_deg"] < 0.5 * gap_pose["heading_rms_deg"]
+    held = held_out(log, points=True, options=opts)
+    both = held[held["scored half"] == "both"].set_index("mount from")
+    assert both.loc["other half", "ate_rmse_m"] > 0.095  # the fixes' held-out figure

@@ -19,8 +19,9 @@ from hypothesis import strategies as st
 from indoorloc.evaluation import associate, evaluate
 from indoorloc.fusion import localize, make
 from indoorloc.fusion.ekf import apply_command_calibration, calibrate_commands
+from indoorloc.fusion.marker_map import marker_table
 from indoorloc.fusion.smoother import smooth
-from indoorloc.geometry import compose, wrap_angle
+from indoorloc.geometry import compose, inverse, wrap_angle
 from indoorloc.logs import Log, read_log
 from indoorloc.report import (
     JUMP_MARGIN_S,
@@ -34,6 +35,7 @@ from indoorloc.report import (
     reported_track,
     scored_mask,
     scored_rpe,
+    sighting_error,
 )
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -340,3 +342,46 @@ def test_fix_error_correlation_reads_a_shared_and_a_decorrelating_error():
         0.8, abs=0.15
     )
     assert gm.loc["0-1", "pairs"] == 4 * (799 + 798)
+
+
+def test_sighting_error_recovers_the_noise_of_points_and_the_swing_of_pose_fixes():
+    """2000 sightings of a marker 1.5-2.5 m ahead from a circle, range noise 5 cm, bearing
+    noise 0.01 rad, the marker's orientation seen 0.2 rad off in one sighting in ten.
+    As points: the robust spreads are the noises (robust std of 2000 samples: 2 %
+    standard error; 6 % allowed). As full-pose fixes: the orientation outliers swing
+    the position by the range (RMS far above the robust spread), the points not at all."""
+    rng = np.random.default_rng(3)
+    n = 2000
+    t = np.arange(n) * 0.1
+    pose = np.column_stack([0.5 * np.cos(0.05 * t), 0.5 * np.sin(0.05 * t), 0.05 * t])
+    ahead = compose(pose, [2.0, 0.0, 0.0])  # a marker straight ahead, placed per sighting
+    rel = compose(inverse(pose), np.column_stack([ahead[:, :2], np.full(n, np.pi)]))
+    r = np.hypot(rel[:, 0], rel[:, 1]) + rng.normal(0.0, 0.05, n)
+    b = np.arctan2(rel[:, 1], rel[:, 0]) + rng.normal(0.0, 0.01, n)
+    rel_n = np.column_stack([r * np.cos(b), r * np.sin(b), rel[:, 2]])
+    rel_n[rng.random(n) < 0.1, 2] += 0.2  # orientation outliers
+    # one marker id per sighting, each mapped where that sighting's marker stands
+    mapped = np.column_stack([ahead[:, :2], np.full(n, np.pi)])
+    fix = compose(mapped, inverse(rel_n))
+    cov = np.diag([0.04**2, 0.04**2, 0.02**2])
+    meta = {"format_version": 1, "sensors": {"beacon": {"markers": marker_table(
+        range(n), mapped, np.repeat(cov[None], n, axis=0))}}}  # fmt: skip
+    beacon = pd.DataFrame({"t": t, "x": fix[:, 0], "y": fix[:, 1], "theta": fix[:, 2],
+                           "var_x": 0.01, "var_y": 0.01, "var_theta": 4e-4,
+                           "beacon_id": np.arange(n), "rel_x": rel_n[:, 0], "rel_y": rel_n[:, 1],
+                           "rel_theta": rel_n[:, 2]})  # fmt: skip
+    gt = pd.DataFrame({"t": t, "x": pose[:, 0], "y": pose[:, 1], "theta": pose[:, 2]})
+    table = sighting_error(Log(meta, {"beacon": beacon, "ground_truth": gt}))
+    assert table.loc["point: range (m)", "robust_std"] == pytest.approx(0.05, rel=0.06)
+    assert table.loc["point: bearing (deg)", "robust_std"] == pytest.approx(
+        math.degrees(0.01), rel=0.06
+    )
+    assert table.loc["point: range (m)", "stated_std"] == pytest.approx(0.04)
+    assert table.loc["point: bearing x range (m)", "stated_std"] == pytest.approx(0.04, rel=0.05)
+    # a 0.2 rad swing at ~2 m is 40 cm on a tenth of the fixes: 13 cm RMS on top of the
+    # points' 5.4 cm (2.5 times as much measured)
+    pose_rms = np.hypot(table.loc["pose fix: x (m)", "rms"], table.loc["pose fix: y (m)", "rms"])
+    point_rms = np.hypot(
+        table.loc["point: range (m)", "rms"], table.loc["point: bearing x range (m)", "rms"]
+    )
+    assert pose_rms > 2.0 * point_rms

@@ -17,7 +17,9 @@ What the "Real robots" chapter and ``indoorloc report`` share:
 * :func:`held_out`: the mount calibrated on one half of a log, scored on the other;
 * :func:`fix_offset_from_reference`: where the fixes sit relative to the reference pose;
 * :func:`fix_error_correlation`: whether a marker's fixes share their error, by lag;
-* :func:`error_by_fix_age`: where an estimate's error comes from, by time since the last fix.
+* :func:`error_by_fix_age`: where an estimate's error comes from, by time since the last fix;
+* :func:`sighting_error`: one fiducial sighting against the reference, as a point
+  (range, bearing) and as a full-pose fix.
 
 :func:`write_report` executes the analysis notebook (``reports/analysis.md``, shipped with
 the package) on a log with papermill and writes it as one self-contained HTML file.
@@ -44,7 +46,7 @@ from .calibration.mount import (
 )
 from .evaluation import Association, associate, evaluate, nees, rpe
 from .fusion.ekf import apply_command_calibration, calibrate_commands, sensor_mount
-from .fusion.marker_map import point_landmarks
+from .fusion.marker_map import marker_map, point_landmarks, point_noise
 from .fusion.smoother import smooth
 from .geometry import wrap_angle
 from .logs import Log, read_log
@@ -68,6 +70,7 @@ __all__ = [
     "reported_track",
     "scored_mask",
     "scored_rpe",
+    "sighting_error",
     "write_report",
 ]
 
@@ -452,6 +455,75 @@ def fix_error_correlation(log: Log, edges_s=FIX_LAG_EDGES_S) -> pd.DataFrame:
             row[f"corr_{name}"] = float(np.corrcoef(u, v)[0, 1]) if m.sum() > 2 else math.nan
         rows.append(row)
     return pd.DataFrame(rows).set_index("lag (s)")
+
+
+def _robust_std(e: np.ndarray) -> float:
+    return float(1.4826 * np.median(np.abs(e - np.median(e))))
+
+
+def sighting_error(log: Log) -> pd.DataFrame:
+    """Each fiducial sighting of ``log`` against its reference, as a point and as a pose.
+
+    The reference (interpolated at the sighting, scored rows only) is taken for the
+    camera's pose, as for a reference that follows the camera's point
+    (``[source] reference_point = "beacon"``, at the importer's zero mount). As a
+    point: the marker's range and bearing from that pose against its mapped position
+    (the bearing error also times the range: the sideways shift it stands for); as a
+    full-pose fix: the fix's x, y and heading against the reference.
+
+    Returns
+    -------
+    DataFrame
+        One row per quantity: its robust std (1.4826 MAD), its RMS (outliers count)
+        and the median std the log states for it (:func:`~indoorloc.fusion.marker_map.
+        point_noise` for the point; ``var_x``, ``var_y``, ``var_theta`` for the fix).
+    """
+    gt, b = log.ground_truth, log.beacon
+    if gt is None or b is None:
+        raise ValueError("sighting_error needs a reference and beacon.csv")
+    markers = marker_map(log.meta)
+    stated = point_noise(log)
+    t = b["t"].to_numpy(dtype=float)
+    tg = gt["t"].to_numpy(dtype=float)
+    th = np.unwrap(gt["theta"].to_numpy(dtype=float))
+    ref = np.column_stack(
+        [np.interp(t, tg, gt["x"]), np.interp(t, tg, gt["y"]), np.interp(t, tg, th)]
+    )
+    keep = scored_mask(gt, t)
+    m = np.array([markers[int(j)][0] for j in b["beacon_id"]])
+    d = m - ref[:, :2]
+    r_ref = np.hypot(d[:, 0], d[:, 1])
+    rel = b[["rel_x", "rel_y"]].to_numpy(dtype=float)
+    e_range = np.hypot(rel[:, 0], rel[:, 1]) - r_ref
+    e_bearing = wrap_angle(
+        np.arctan2(rel[:, 1], rel[:, 0]) - (np.arctan2(d[:, 1], d[:, 0]) - ref[:, 2])
+    )
+    errors = {
+        "point: range (m)": (e_range, stated["std_range_m"]),
+        "point: bearing (deg)": (
+            np.degrees(e_bearing),
+            np.degrees(stated["std_bearing_rad"]),
+        ),
+        "point: bearing x range (m)": (
+            e_bearing * r_ref,
+            stated["std_bearing_rad"] * stated["range"],
+        ),
+        "pose fix: x (m)": (b["x"].to_numpy() - ref[:, 0], np.sqrt(b["var_x"])),
+        "pose fix: y (m)": (b["y"].to_numpy() - ref[:, 1], np.sqrt(b["var_y"])),
+        "pose fix: heading (deg)": (
+            np.degrees(wrap_angle(b["theta"].to_numpy() - ref[:, 2])),
+            np.degrees(np.sqrt(b["var_theta"])),
+        ),
+    }
+    rows = {
+        name: {
+            "robust_std": _robust_std(e[keep]),
+            "rms": float(np.sqrt(np.mean(e[keep] ** 2))),
+            "stated_std": float(np.median(np.asarray(s)[keep])),
+        }
+        for name, (e, s) in errors.items()
+    }
+    return pd.DataFrame(rows).T
 
 
 def fix_offset_from_reference(log: Log) -> dict:

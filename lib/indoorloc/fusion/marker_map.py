@@ -58,7 +58,15 @@ import pandas as pd
 
 from ..logs import Log
 from .base import register_method
-from .ekf import SCALE_EKF_PARAMS, EKFParams, ScaleEKF, _StatePassingEKF, beacon_model, sensor_mount
+from .ekf import (
+    SCALE_EKF_PARAMS,
+    EKFParams,
+    OdometryScaleParams,
+    ScaleEKF,
+    _StatePassingEKF,
+    beacon_model,
+    sensor_mount,
+)
 
 __all__ = [
     "MarkerErrorParams",
@@ -68,6 +76,7 @@ __all__ = [
     "point_landmarks",
     "point_noise",
     "point_noise_params",
+    "point_options",
 ]
 
 POINT_COLUMNS = ("beacon_id", "rel_x", "rel_y")
@@ -323,3 +332,21 @@ def point_noise_params(log: Log, base: EKFParams = SCALE_EKF_PARAMS) -> EKFParam
         landmark_range_rel=0.0,
         landmark_bearing_std_rad=float(np.median(s["std_bearing_rad"])),
     )
+
+
+MAPPED_RANGE_SCALE = OdometryScaleParams(range_std=1e-4)
+""":class:`~indoorloc.fusion.ekf.ScaleEKF`'s scale states for sightings against a map that
+the same camera built: the range scale is known (prior std 0.01 %, not zero, so that the
+smoother's covariances stay invertible). Its default 5 % is for a camera whose ranges
+meet a map surveyed by other means (MRCLAM's Vicon-surveyed landmarks); against a map
+made from the camera's own ranges, a range scale state has nothing of its own to learn
+and takes up other errors (on ENMT482 it drifts to 1.4 % and the ATE rises by a third:
+chosen after seeing that log, for the reason given)."""
+
+
+def point_options(log: Log) -> dict[str, dict]:
+    """Keyword arguments of ``ekf_scale`` for :func:`point_landmarks` sightings of ``log``
+    (a fiducial log whose markers were mapped with its own camera): the landmark noise of
+    :func:`point_noise_params` and :data:`MAPPED_RANGE_SCALE`; as ``options`` for
+    :func:`indoorloc.report.analyse` and :func:`indoorloc.report.held_out`."""
+    return {"ekf_scale": {"params": point_noise_params(log), "odometry_scale": MAPPED_RANGE_SCALE}}
