@@ -25,7 +25,10 @@ What the importer makes of it:
 ``meta.toml`` ``[sensors.beacon.markers]``
     the map of the markers seen (pose and 3x3 covariance of each,
     :func:`indoorloc.fusion.marker_map.marker_table`), for a filter that carries each
-    marker's map error as a state (:class:`indoorloc.fusion.marker_map.MarkerMapEKF`).
+    marker's map error as a state (:class:`indoorloc.fusion.marker_map.MarkerMapEKF`),
+    and for :func:`indoorloc.fusion.marker_map.point_landmarks`, which turns each
+    sighting (``beacon_id``, ``rel_x``, ``rel_y``) into a point landmark, range and
+    bearing against the marker's mapped position, in place of the full-pose fix.
 ``ground_truth.csv``
     the SLAM pose, one row per time, with ``jump = 1`` where its step disagrees with the
     on-board odometry's step by more than :data:`JUMP_M` or :data:`JUMP_RAD` (the
