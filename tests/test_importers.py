@@ -518,6 +518,12 @@ def test_real_logs_summary_dead_reckoning_on_mrclam(tmp_path, monkeypatch):
     assert 4.5 < dr["ate_rmse_m"] < 5.0
     assert abs(dr["distance_m"] - 79.7) < 0.1
     assert dr["nees_mean"] is None  # plain odometry keeps no covariance
+    # the preparation estimates the commands' lead and overstatement from the sightings
+    # alone (README, against Vicon: about 0.17 s, true/commanded 0.89 for v and 0.81 for
+    # omega; the sightings see less of v's, and ekf_scale learns the rest in the run)
+    cmd = result["prepared"]["mrclam-ds4-robot3"]
+    assert 0.1 < cmd["delay_s"] < 0.3
+    assert 0.8 < cmd["v_scale"] < 1.0 and 0.7 < cmd["omega_scale"] < 0.95
 
 
 def test_gyro_vs_wheels_recovers_a_skid_steer_scale_and_bias():

@@ -5,7 +5,9 @@ log has a reference, how far plain dead reckoning (``odometry``, thesis Eq. 1-7)
 from it: MRCLAM Dataset 4 Robot 3 against Vicon (Leung et al. 2011), ENMT482 against its
 SLAM pose (which jumps, so its numbers bound the reference's error as much as ours);
 where a log has a gyro, how its yaw rate compares with the wheels' (all there is to say
-without a reference).
+without a reference); and what each log's preparation for the filters estimated from
+the log itself (:func:`indoorloc.report.prepare`: MRCLAM's command delay and scales,
+ENMT482's camera mount).
 The logs come from :mod:`indoorloc.datasets` (sha256-checked; ``INDOORLOC_DATA_DIR``).
 """
 
@@ -88,13 +90,18 @@ def gyro_vs_wheels(log: Log) -> dict:
 
 @register("real-logs-summary", "public real-robot logs: contents and dead-reckoning drift")
 def real_logs_summary(seed: int = 0, seeds: int = 1, quick: bool = False) -> dict:
+    from ..report import prepare
+
     names = ["mrclam-ds4-robot3"] if quick else list(datasets.LOGS)
-    result: dict = {"logs": {}, "dead_reckoning": {}, "gyro_vs_wheels": {}}
+    result: dict = {"logs": {}, "dead_reckoning": {}, "gyro_vs_wheels": {}, "prepared": {}}
     for name in names:
         log = datasets.load_log(name)
         result["logs"][name] = log_summary(log)
         if log.gyro is not None:
             result["gyro_vs_wheels"][name] = gyro_vs_wheels(log)
+        _, done = prepare(log)
+        if done:
+            result["prepared"][name] = done
         if name in REFERENCED:
             result["dead_reckoning"][name] = {
                 "reference": REFERENCED[name],
