@@ -385,3 +385,28 @@ def test_sighting_error_recovers_the_noise_of_points_and_the_swing_of_pose_fixes
         table.loc["point: range (m)", "rms"], table.loc["point: bearing x range (m)", "rms"]
     )
     assert pose_rms > 2.0 * point_rms
+
+
+def test_reference_vs_dead_reckoning_tells_jitter_from_correction_steps():
+    """A reference that moves with dead reckoning and is corrected by 2 cm steps now and
+    then shows no robust spread but an RMS; one with white jitter shows both."""
+    from indoorloc.report import reference_vs_dead_reckoning
+
+    rng = np.random.default_rng(3)
+    n = 4000
+    t = np.arange(n) * 0.1
+    th = 0.05 * t
+    track = pd.DataFrame({"t": t, "x": 2 * np.sin(th), "y": 2 - 2 * np.cos(th), "theta": th})
+    steps = np.zeros((n, 2))
+    steps[rng.choice(n, 100, replace=False)] = rng.normal(0, 0.02, (100, 2))
+    stepped = track.assign(x=track.x + np.cumsum(steps[:, 0]), y=track.y + np.cumsum(steps[:, 1]))
+    jitter = track.assign(x=track.x + rng.normal(0, 0.01, n), y=track.y + rng.normal(0, 0.01, n))
+    a = reference_vs_dead_reckoning(stepped, track, lags=(1,)).iloc[0]
+    assert a["lag_s"] == pytest.approx(0.1)
+    assert a["robust_std_along_m"] < 1e-9 and a["robust_std_across_m"] < 1e-9
+    # 100 steps in 3999 pairs, each 2 cm per axis: RMS 0.02 sqrt(100 / 3999) = 3.2 mm
+    assert a["rms_along_m"] == pytest.approx(0.02 * np.sqrt(100 / 3999), rel=0.3)
+    b = reference_vs_dead_reckoning(jitter, track, lags=(1,)).iloc[0]
+    # the difference of two independent 1 cm errors: 1.4 cm per axis, robust or not
+    assert b["robust_std_across_m"] == pytest.approx(0.01 * np.sqrt(2), rel=0.1)
+    assert b["rms_along_m"] == pytest.approx(0.01 * np.sqrt(2), rel=0.1)

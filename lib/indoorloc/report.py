@@ -40,6 +40,7 @@ from . import fusion
 from .calibration.mount import (
     MARKER_COLUMNS,
     MountCalibration,
+    _rotate,  # each row of p (N, 2) by its own angle
     apply_mount,
     calibrate_mount,
     sensor_track,
@@ -67,6 +68,7 @@ __all__ = [
     "plot_trajectories",
     "prepare",
     "reference_std_m",
+    "reference_vs_dead_reckoning",
     "reported_track",
     "scored_mask",
     "scored_rpe",
@@ -642,6 +644,48 @@ def reference_std_m(ground_truth: pd.DataFrame, estimate: pd.DataFrame, dof: int
     if excess(hi) > dof:
         return math.nan
     return float(brentq(lambda s: excess(s) - dof, 0.0, hi, xtol=1e-4))
+
+
+def reference_vs_dead_reckoning(
+    ground_truth: pd.DataFrame, track: pd.DataFrame, lags=(1, 2, 4, 8, 16)
+) -> pd.DataFrame:
+    """How a reference pose moves against dead reckoning over a few of its samples.
+
+    Over ``lag`` reference samples, both displacements are taken in the body frame at the
+    start (dead reckoning ``track`` interpolated to the reference's times), on scored rows
+    only (:func:`scored_mask`). Over short lags dead reckoning barely drifts, so their
+    difference is the reference's own motion error: white jitter shows in the robust
+    spread (1.4826 MAD) at the shortest lag, corrections applied in steps (a SLAM pose
+    that moves with the odometry between map updates) only in the RMS. One row per lag:
+    ``lag_s`` (median spacing times lag), robust std and RMS along and across the track (m).
+    """
+    tg = ground_truth["t"].to_numpy(dtype=float)
+    keep = scored_mask(ground_truth, tg)
+    t = track["t"].to_numpy(dtype=float)
+    o = np.column_stack(
+        [np.interp(tg, t, track[c].to_numpy(dtype=float)) for c in ("x", "y")]
+        + [np.interp(tg, t, np.unwrap(track["theta"].to_numpy(dtype=float)))]
+    )
+    g = ground_truth[["x", "y"]].to_numpy(dtype=float)
+    g_th = np.unwrap(ground_truth["theta"].to_numpy(dtype=float))
+    step = float(np.median(np.diff(tg)))
+    rows = []
+    for lag in lags:
+        i = np.arange(len(tg) - lag)
+        j = i + lag
+        ok = keep[i] & keep[j]
+        d = _rotate(-g_th[i], g[j] - g[i]) - _rotate(-o[i, 2], o[j, :2] - o[i, :2])
+        d = d[ok]
+        rows.append(
+            {
+                "lag_s": lag * step,
+                "robust_std_along_m": _robust_std(d[:, 0]),
+                "robust_std_across_m": _robust_std(d[:, 1]),
+                "rms_along_m": float(np.sqrt(np.mean(d[:, 0] ** 2))),
+                "rms_across_m": float(np.sqrt(np.mean(d[:, 1] ** 2))),
+            }
+        )
+    return pd.DataFrame(rows)
 
 
 def plot_trajectories(ax, result: Analysis, title: str = "") -> None:
