@@ -14,6 +14,7 @@ from indoorloc.estimators.odometry import (
     odometry_from_ticks,
     wheel_travel_from_ticks,
     wheel_travel_to_motion,
+    wheel_velocities,
 )
 from indoorloc.experiments.odometry import (
     arc_endpoint_error,
@@ -39,6 +40,10 @@ def test_eq2_and_eq8_wheelbase_factor():
     assert dth_eps == pytest.approx(0.4, abs=1e-15)
     v, w = body_velocity(0.2, 0.2, 0.33)
     assert v == pytest.approx(0.2) and w == 0.0
+    # and back: the wheel speeds a robot's (v, omega) came from
+    vl, vr = wheel_velocities(*body_velocity(0.1, 0.3, 0.4), 0.4)
+    assert (vl, vr) == pytest.approx((0.1, 0.3), abs=1e-15)
+    assert isinstance(vl, float)  # floats stay floats (called once per filter message)
 
 
 @pytest.mark.parametrize("method", INTEGRATION_METHODS)

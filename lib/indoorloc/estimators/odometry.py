@@ -35,6 +35,7 @@ __all__ = [
     "odometry_from_ticks",
     "wheel_travel_from_ticks",
     "wheel_travel_to_motion",
+    "wheel_velocities",
 ]
 
 INTEGRATION_METHODS = ("exact", "midpoint", "euler", "thesis")
@@ -62,6 +63,17 @@ def wheel_travel_to_motion(du_left_m, du_right_m, wheelbase_m: float, epsilon: f
 def body_velocity(v_left_m_s, v_right_m_s, wheelbase_m: float, epsilon: float = 1.0):
     """Eq. 5 and Eq. 7/8: body speed ``V_S`` (m/s) and yaw rate ``W`` (rad/s) from wheel speeds."""
     return wheel_travel_to_motion(v_left_m_s, v_right_m_s, wheelbase_m, epsilon)
+
+
+def wheel_velocities(v_m_s, omega_rad_s, wheelbase_m: float):
+    """Eq. 5 and 7 inverted: wheel speeds ``(V_L, V_R)`` from body speed and yaw rate.
+
+    ``V_L,R = V_S -/+ W D / 2``: how a robot's reported ``(v, omega)``, computed with its
+    nominal wheelbase ``D``, splits back into the wheel speeds that calibration corrects.
+    Plain arithmetic, so floats stay floats (the filters call it once per message).
+    """
+    half = 0.5 * wheelbase_m * omega_rad_s
+    return v_m_s - half, v_m_s + half
 
 
 def increments_from_velocity(v_m_s, omega_rad_s, dt_s):

@@ -64,6 +64,7 @@ import pandas as pd
 from filterpy.kalman import ExtendedKalmanFilter
 from scipy.stats import chi2
 
+from ..estimators.odometry import wheel_velocities
 from ..geometry import angle_diff, wrap_angle
 from .base import Estimator, register_method
 
@@ -498,14 +499,13 @@ class EKF(Estimator):
         # computed v and omega with its nominal wheels: back to wheel speeds for the
         # calibration's wheel scales (as MotionSource.odometry does), then Eq. 8.
         cal = self.calibration
-        half = 0.5 * float(d["omega"]) * self.robot.wheelbase_m
-        vl, vr = (float(d["v"]) - half) * cal["c_left"], (float(d["v"]) + half) * cal["c_right"]
+        vl, vr = wheel_velocities(float(d["v"]), float(d["omega"]), self.robot.wheelbase_m)
+        vl, vr = vl * cal["c_left"], vr * cal["c_right"]
         self._v = 0.5 * (vl + vr)
         self._w_wheels = (vr - vl) / cal["wheelbase_m"]
         s = self.params.stationary_speed_m_s
         self._stationary = abs(self._v) < s and abs(self._w_wheels * self.robot.wheelbase_m) < s
-        half = 0.5 * self._w_wheels * self.calibration["wheelbase_m"]
-        self._abs_speed = 0.5 * (abs(self._v - half) + abs(self._v + half))
+        self._abs_speed = 0.5 * (abs(vl) + abs(vr))
         self._advance(t_s)
 
     def on_wheels(self, t_s: float, d: dict):

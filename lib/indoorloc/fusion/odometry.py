@@ -24,6 +24,7 @@ from typing import ClassVar
 
 import numpy as np
 
+from ..estimators.odometry import wheel_velocities
 from ..geometry import wrap_angle
 from ..robot import DiffDriveParams
 from .base import Estimator, register_method
@@ -178,10 +179,8 @@ class MotionSource:
             return None
         dt = t_s - self._t_prev
         self._t_prev = t_s
-        half_track = 0.5 * self.robot.wheelbase_m * data["omega"]
-        du_l = (data["v"] - half_track) * dt
-        du_r = (data["v"] + half_track) * dt
-        return dt, du_l * self.calibration.c_left, du_r * self.calibration.c_right
+        v_l, v_r = wheel_velocities(data["v"], data["omega"], self.robot.wheelbase_m)
+        return dt, v_l * dt * self.calibration.c_left, v_r * dt * self.calibration.c_right
 
     def travel(self, du_left_m: float, du_right_m: float) -> float:
         """Eq. 2: travel of the axle centre."""

@@ -34,6 +34,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ..estimators.odometry import wheel_velocities
 from ..geometry import wrap_angle
 from .base import Estimator, register_method
 from .ekf import BeaconNoise, EKFParams, _calibration, _landmark_map, sensor_mount
@@ -178,8 +179,9 @@ class ParticleFilter(Estimator):
     # --- motion -------------------------------------------------------------------------
     def on_odometry(self, t_s: float, d: dict):
         # the robot's v and omega are its nominal wheels' (EKF.on_odometry)
-        half = 0.5 * float(d["omega"]) * self.robot.wheelbase_m
-        self._set_wheel_speeds(float(d["v"]) - half, float(d["v"]) + half)
+        self._set_wheel_speeds(
+            *wheel_velocities(float(d["v"]), float(d["omega"]), self.robot.wheelbase_m)
+        )
         self._advance(t_s)
 
     def _set_wheel_speeds(self, vl: float, vr: float) -> None:
