@@ -426,10 +426,9 @@ def gyro_residual_study(
     ``reading`` (:data:`READINGS`), one row per residual (deg/s, the index) and one
     column per method.
     """
-    if reading not in READINGS:
-        raise ValueError(f"reading must be one of {READINGS}, not {reading!r}")
     from ..fusion.odometry import Calibration
 
+    score = _scorer(reading)
     rows = {}
     for res in residuals_rad_s:
         per = {m: [] for m in methods}
@@ -438,9 +437,7 @@ def gyro_residual_study(
             off = calibrated(log, replace(cal, gyro_bias_rad_s=cal.gyro_bias_rad_s + res))
             trial = score_log(off, ends, methods)
             for m in methods:
-                per[m].append(
-                    _run_end(trial, m) if reading == "end" else _per_seed([trial], m)["mean"]
-                )
+                per[m].append(score([trial], m)["mean"])
         rows[math.degrees(res)] = {m: float(np.mean(v)) for m, v in per.items()}
     out = pd.DataFrame.from_dict(rows, orient="index")
     out.index.name = "residual bias (deg/s)"
@@ -567,6 +564,24 @@ READINGS = ("end", "stops")
 and ours, every stop."""
 
 
+def _scorer(reading: str):
+    """A seed's min, mean and max of Eq. 27 in ``reading``: :func:`_per_seed_end` or
+    :func:`_per_seed` (same call: trials, method, and the reading's own filters)."""
+    if reading not in READINGS:
+        raise ValueError(f"reading must be one of {READINGS}, not {reading!r}")
+    return _per_seed_end if reading == "end" else _per_seed
+
+
+def _by_seed(results: list[dict], configs: list[dict], experiment: str) -> list[list[dict]]:
+    """One experiment's trial results grouped by seed (a seed's lines together), in the
+    configurations' order."""
+    groups: dict[int, list[dict]] = {}
+    for cfg, res in zip(configs, results, strict=True):
+        if cfg["experiment"] == experiment:
+            groups.setdefault(cfg["seed"], []).append(res)
+    return list(groups.values())
+
+
 def aggregate(results: list[dict], configs: list[dict], reading: str = "end") -> dict:
     """Table 3 from trial results: per experiment and method, Eq. 27's min, max, mean, ci95.
 
@@ -576,20 +591,16 @@ def aggregate(results: list[dict], configs: list[dict], reading: str = "end") ->
     within 2 m of the origin and at 3 m (Table 3's two Northstar entries) as
     ``northstar_within_2m`` and ``northstar_at_3m``.
     """
-    if reading not in READINGS:
-        raise ValueError(f"reading must be one of {READINGS}, not {reading!r}")
-    by_seed: dict[str, dict[int, list[dict]]] = {"experiment1": {}, "experiment2": {}}
-    for cfg, res in zip(configs, results, strict=True):
-        by_seed[cfg["experiment"]].setdefault(cfg["seed"], []).append(res)
+    score = _scorer(reading)
     if reading == "end":
-        score, near, far = _per_seed_end, {"within_m": WITHIN_M}, {"reach_m": FAR_M}
+        near, far = {"within_m": WITHIN_M}, {"reach_m": FAR_M}
     else:
-        score, near, far = _per_seed, {"where": _is_within}, {"where": _is_far}
+        near, far = {"where": _is_within}, {"where": _is_far}
     out: dict[str, dict] = {}
-    for exp, seeds in by_seed.items():
-        if not seeds:
+    for exp in ("experiment1", "experiment2"):
+        groups = _by_seed(results, configs, exp)
+        if not groups:
             continue
-        groups = list(seeds.values())
         methods = list(groups[0][0]["methods"])
         spread = reading == "end" and exp == "experiment2"
         table = {}
@@ -621,17 +632,14 @@ def ranking_from(
     first counted distance (m), one column per method (experiment 1's Northstar within
     :data:`WITHIN_M`, as in Table 3); each entry the mean over seeds of each seed's mean.
     """
-    groups: dict[int, list[dict]] = {}
-    for cfg, res in zip(configs, results, strict=True):
-        if cfg["experiment"] == experiment:
-            groups.setdefault(cfg["seed"], []).append(res)
+    groups = _by_seed(results, configs, experiment)
     where = _is_within if experiment == "experiment1" else None
     rows = {}
     for d in min_travel_m_values:
         row = {}
         for m in TABLE3_METHODS:
             w = where if m == "northstar" else None
-            per = [p for g in groups.values() if (p := _per_seed(g, m, w, d))]
+            per = [p for g in groups if (p := _per_seed(g, m, w, d))]
             row[m] = float(np.mean([p["mean"] for p in per])) if per else math.nan
         rows[float(d)] = row
     out = pd.DataFrame.from_dict(rows, orient="index")
