@@ -193,6 +193,14 @@ def umbmark_runs(
     return out[0], out[1]
 
 
+def _wheel_travel_since(sim, w0, believed: DiffDriveParams):
+    """Each wheel's travel (Eq. 1, the ``believed`` robot) since the wheel reading ``w0``."""
+    w1 = sim.readings("wheels").iloc[-1]
+    return wheel_travel_from_ticks(
+        w1["ticks_left"] - w0["ticks_left"], w1["ticks_right"] - w0["ticks_right"], believed
+    )
+
+
 def protractor_turns(
     robot_true: DiffDriveParams,
     robot_nominal: DiffDriveParams,
@@ -221,12 +229,7 @@ def protractor_turns(
             *_commands(-arc, arc, robot_nominal, robot_nominal, drive.turn_rim_speed_m_s, rate)
         )
         sim.step(0.0, 0.0, round(drive.pause_s * rate))
-        w1 = sim.readings("wheels").iloc[-1]
-        du_l, du_r = wheel_travel_from_ticks(
-            w1["ticks_left"] - w0["ticks_left"],
-            w1["ticks_right"] - w0["ticks_right"],
-            robot_nominal,
-        )
+        du_l, du_r = _wheel_travel_since(sim, w0, robot_nominal)
         odo.append(float(du_r - du_l) / robot_nominal.wheelbase_m)  # Eq. 2, unwrapped
         theta = np.unwrap(sim.readings("ground_truth")["theta"].to_numpy()[g0 - 1 :])
         true.append(theta[-1] - theta[0])
@@ -266,13 +269,8 @@ def ruled_line(
             *_commands(length_m, length_m, robot_nominal, robot_nominal, drive.speed_m_s, rate)
         )
         sim.step(0.0, 0.0, round(drive.pause_s * rate))
-        w1 = sim.readings("wheels").iloc[-1]
         g1 = sim.readings("ground_truth").iloc[-1]
-        du_l, du_r = wheel_travel_from_ticks(
-            w1["ticks_left"] - w0["ticks_left"],
-            w1["ticks_right"] - w0["ticks_right"],
-            robot_nominal,
-        )
+        du_l, du_r = _wheel_travel_since(sim, w0, robot_nominal)
         odo.append(0.5 * float(du_l + du_r))
         true.append(math.hypot(g1["x"] - g0["x"], g1["y"] - g0["y"]))
     true = np.array(true)
