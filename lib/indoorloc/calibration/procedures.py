@@ -39,6 +39,8 @@ from ..simulation.world import umbmark_hall
 from .umbmark import UMBMARK_RUNS_PER_DIRECTION, UMBMARK_SIDE_M
 
 __all__ = [
+    "RULED_LINE_M",
+    "RULER_STD_M",
     "DriveParams",
     "SlipParams",
     "SlippingKinematicLab",
@@ -193,6 +195,13 @@ def umbmark_runs(
     return out[0], out[1]
 
 
+RULED_LINE_M = 3.0
+"""Length of the measured line for the distance scale: the thesis's 3 m ruled y axis
+(Sec. 4.9.1)."""
+RULER_STD_M = 0.002
+"""Reading error of a 3 m distance with a 1 m metal rule (three readings of ~1 mm)."""
+
+
 def _wheel_travel_since(sim, w0, believed: DiffDriveParams):
     """Each wheel's travel (Eq. 1, the ``believed`` robot) since the wheel reading ``w0``."""
     w1 = sim.readings("wheels").iloc[-1]
@@ -240,9 +249,9 @@ def protractor_turns(
 def ruled_line(
     robot_true: DiffDriveParams,
     robot_nominal: DiffDriveParams,
-    length_m: float = 3.0,
+    length_m: float = RULED_LINE_M,
     runs: int = 3,
-    ruler_std_m: float = 0.002,
+    ruler_std_m: float = RULER_STD_M,
     seed: int = 0,
     slip: SlipParams | None = None,
     drive: DriveParams | None = None,
@@ -252,7 +261,7 @@ def ruled_line(
     The robot drives forward what its nominal model says is ``length_m`` (equal wheel
     travel), ``runs`` times with a pause between; odometry is the mean wheel travel from
     the ticks (Eq. 1-2), the ruler reads the true displacement plus a Gaussian reading
-    error of ``ruler_std_m`` (three lengths of a 1 m rule, about 1 mm each). Returns
+    error of ``ruler_std_m`` (:data:`RULER_STD_M`). Returns
     ``(odometry_m, ruler_m)`` for :func:`~indoorloc.calibration.distance.distance_scale`.
     """
     if not length_m > 0 or runs < 1:

@@ -104,12 +104,6 @@ def thesis_calibration(log: Log, seed: int = 0) -> Calibration:
     return replace(gyro_bias_calibration(log), epsilon=eps)
 
 
-RULED_LINE_M = 3.0
-"""Length of the measured line for the distance scale: the thesis's 3 m ruled y axis."""
-RULER_STD_M = 0.002
-"""Reading error of a 3 m distance with a 1 m metal rule (three readings of ~1 mm)."""
-
-
 def full_calibration(log: Log, seed: int = 0) -> Calibration:
     """:func:`thesis_calibration` plus the distance scale from three runs of a ruled line.
 
@@ -118,14 +112,12 @@ def full_calibration(log: Log, seed: int = 0) -> Calibration:
     the spot is wheel travel over ``D epsilon`` (Eq. 8).
     """
     from ..calibration.distance import distance_scale
-    from ..calibration.procedures import ruled_line
+    from ..calibration.procedures import RULER_STD_M, ruled_line
     from ..robot import DiffDriveParams
 
     thesis = thesis_calibration(log, seed)
     true = DiffDriveParams.from_dict(log.meta["source"]["robot_true"])
-    odo, ruler = ruled_line(
-        true, log.robot, RULED_LINE_M, ruler_std_m=RULER_STD_M, seed=seed + 2000
-    )
+    odo, ruler = ruled_line(true, log.robot, seed=seed + 2000)
     c = distance_scale(odo, ruler, RULER_STD_M).scale
     return replace(thesis, epsilon=thesis.epsilon * c, c_left=c, c_right=c)
 
