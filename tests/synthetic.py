@@ -14,7 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 import pandas as pd
 
-from indoorloc.geometry import wrap_angle
+from indoorloc.geometry import compose, inverse, wrap_angle
 from indoorloc.logs import Log
 from indoorloc.robot import PIONEER_3DX, DiffDriveParams
 
@@ -140,3 +140,46 @@ def pose_error(a, b) -> np.ndarray:
 
 
 __all__ = ["SyntheticRun", "make_log", "pose_error", "truth"]
+
+
+@dataclass(frozen=True)
+class MarkerScene:
+    """A robot circling among a ring of fiducial markers (the ENMT482 tests' scene)."""
+
+    t: np.ndarray
+    """Sample times (N + 1,), ``dt_s`` apart from 0."""
+    travel_m: np.ndarray
+    """True travel of each of the N steps."""
+    turn_rad: np.ndarray
+    """True turn of each step."""
+    track: np.ndarray
+    """True pose (N + 1, 3) at each time (:func:`~indoorloc.calibration.mount.odometry_track`)."""
+    markers: np.ndarray
+    """True marker poses (n, 3): on a 2.5 m ring round the track's centre, facing in."""
+
+    def visible(self, i: int):
+        """(marker index, marker pose in the camera frame, range) of each marker the
+        camera on the axle sees from pose ``i``: 0.5-4 m away, within +-35 deg."""
+        for j, m in enumerate(self.markers):
+            rel = compose(inverse(self.track[i]), m)
+            r = math.hypot(rel[0], rel[1])
+            if 0.5 < r < 4.0 and abs(math.atan2(rel[1], rel[0])) < math.radians(35):
+                yield j, rel, r
+
+
+def marker_scene(duration_s: float, dt_s: float = 0.1, n_markers: int = 8) -> MarkerScene:
+    """The robot's speed and yaw rate wander smoothly (0.15-0.35 m/s, 0.05-0.45 rad/s)."""
+    from indoorloc.calibration.mount import odometry_track
+
+    n = int(duration_s / dt_s)
+    t = np.arange(n + 1) * dt_s
+    k = np.arange(n)
+    v = 0.25 + 0.1 * np.sin(2 * np.pi * k * dt_s / 17.0)
+    w = 0.25 + 0.2 * np.sin(2 * np.pi * k * dt_s / 11.0)
+    track = odometry_track(pd.DataFrame({"t": t, "v": np.r_[0.0, v], "omega": np.r_[0.0, w]}))
+    ang = np.linspace(0.0, 2 * np.pi, n_markers, endpoint=False)
+    centre = track[:, :2].mean(axis=0)
+    markers = np.column_stack(
+        [centre[0] + 2.5 * np.cos(ang), centre[1] + 2.5 * np.sin(ang), ang + np.pi]
+    )
+    return MarkerScene(t, v * dt_s, w * dt_s, track, markers)

@@ -9,8 +9,8 @@ from dataclasses import replace
 import numpy as np
 import pandas as pd
 import pytest
+from synthetic import marker_scene
 
-from indoorloc.calibration.mount import odometry_track
 from indoorloc.evaluation import associate, nees
 from indoorloc.fusion import localize, make
 from indoorloc.fusion.ekf import SCALE_EKF_PARAMS, EKFParams
@@ -38,40 +38,28 @@ def marker_log(seed: int, duration_s: float = 200.0, corr_time_s: float = math.i
     """
     rng = np.random.default_rng(seed)
     p = EKFParams()
-    n = int(duration_s / DT_S)
-    t = np.arange(n + 1) * DT_S
-    k = np.arange(n)
-    v = 0.25 + 0.1 * np.sin(2 * np.pi * k * DT_S / 17.0)
-    w = 0.25 + 0.2 * np.sin(2 * np.pi * k * DT_S / 11.0)
-    base = odometry_track(pd.DataFrame({"t": t, "v": np.r_[0.0, v], "omega": np.r_[0.0, w]}))
-    dp, dth = v * DT_S, w * DT_S
+    scene = marker_scene(duration_s, DT_S)
+    t, base, markers, dp, dth = scene.t, scene.track, scene.markers, scene.travel_m, scene.turn_rad
     # what the odometry reports: the true motion plus the filter's stated motion noise
     n_p = rng.normal(0.0, np.sqrt(p.travel_var_m2_per_m * dp))
     n_th = rng.normal(0.0, np.sqrt(p.wheel_heading_var_rad2_per_m * dp + 4e-3 * np.abs(dth)))
     odometry = pd.DataFrame({"t": t[1:], "v": (dp + n_p) / DT_S, "omega": (dth + n_th) / DT_S})
-    ang = np.linspace(0.0, 2 * np.pi, 8, endpoint=False)
-    centre = base[:, :2].mean(axis=0)
-    markers = np.column_stack(
-        [centre[0] + 2.5 * np.cos(ang), centre[1] + 2.5 * np.sin(ang), ang + np.pi]
-    )
     L = np.linalg.cholesky(SIGMA)
     shared = math.sqrt(1.0 - WHITE)
     err = shared * rng.standard_normal((8, 3)) @ L.T
     drawn = err.copy()
     phi = math.exp(-3 * DT_S / corr_time_s)
     rows = []
-    for i in range(0, n + 1, 3):
+    for i in range(0, len(t), 3):
         if i:
             err = phi * err + math.sqrt(1 - phi * phi) * shared * rng.standard_normal((8, 3)) @ L.T
-        for j, m in enumerate(markers):
-            rel = compose(inverse(base[i]), m)
-            r = math.hypot(rel[0], rel[1])
-            if 0.5 < r < 4.0 and abs(math.atan2(rel[1], rel[0])) < math.radians(35):
-                fix = compose(m + err[j], inverse(rel))
-                Jm = np.array([[1, 0, m[1] - fix[1]], [0, 1, fix[0] - m[0]], [0, 0, 1.0]])
-                total = Jm @ SIGMA @ Jm.T
-                fix = fix + rng.multivariate_normal(np.zeros(3), WHITE * total)
-                rows.append((t[i], *fix, *np.diag(total), j))
+        for j, rel, _ in scene.visible(i):
+            m = markers[j]
+            fix = compose(m + err[j], inverse(rel))
+            Jm = np.array([[1, 0, m[1] - fix[1]], [0, 1, fix[0] - m[0]], [0, 0, 1.0]])
+            total = Jm @ SIGMA @ Jm.T
+            fix = fix + rng.multivariate_normal(np.zeros(3), WHITE * total)
+            rows.append((t[i], *fix, *np.diag(total), j))
     beacon = pd.DataFrame(
         rows, columns=["t", "x", "y", "theta", "var_x", "var_y", "var_theta", "beacon_id"]
     )

@@ -8,8 +8,8 @@ import math
 import numpy as np
 import pandas as pd
 import pytest
+from synthetic import marker_scene
 
-from indoorloc.calibration.mount import odometry_track
 from indoorloc.evaluation import associate
 from indoorloc.fusion import localize, make
 from indoorloc.fusion.marker_map import (
@@ -41,13 +41,8 @@ def fiducial_log(seed: int, heading_error_rad: float = SIGMA_TH_RAD, duration_s=
     ``mapped marker (+) inverse(sighting)``, as the ENMT482 importer writes them.
     """
     rng = np.random.default_rng(seed)
-    n = int(duration_s / DT_S)
-    t = np.arange(n + 1) * DT_S
-    k = np.arange(n)
-    v = 0.25 + 0.1 * np.sin(2 * np.pi * k * DT_S / 17.0)
-    w = 0.25 + 0.2 * np.sin(2 * np.pi * k * DT_S / 11.0)
-    base = odometry_track(pd.DataFrame({"t": t, "v": np.r_[0.0, v], "omega": np.r_[0.0, w]}))
-    dp, dth = v * DT_S, w * DT_S
+    scene = marker_scene(duration_s, DT_S)
+    t, base, markers, dp, dth = scene.t, scene.track, scene.markers, scene.travel_m, scene.turn_rad
     odometry = pd.DataFrame(
         {
             "t": t[1:],
@@ -55,25 +50,17 @@ def fiducial_log(seed: int, heading_error_rad: float = SIGMA_TH_RAD, duration_s=
             "omega": (dth + rng.normal(0.0, 0.01 * np.sqrt(dp))) / DT_S,
         }
     )
-    ang = np.linspace(0.0, 2 * np.pi, 8, endpoint=False)
-    centre = base[:, :2].mean(axis=0)
-    markers = np.column_stack(
-        [centre[0] + 2.5 * np.cos(ang), centre[1] + 2.5 * np.sin(ang), ang + np.pi]
-    )
     mapped = markers.copy()
     mapped[:, 2] += heading_error_rad * rng.standard_normal(8)
     cov = np.diag([SIGMA_XY_M**2, SIGMA_XY_M**2, SIGMA_TH_RAD**2])
     rows = []
-    for i in range(0, n + 1, 3):
-        for j, m in enumerate(markers):
-            rel = compose(inverse(base[i]), m)
-            r = math.hypot(rel[0], rel[1])
-            if 0.5 < r < 4.0 and abs(math.atan2(rel[1], rel[0])) < math.radians(35):
-                rel[:2] += rng.normal(0.0, NOISE_M, 2)
-                fix = compose(mapped[j], inverse(rel))
-                lever = (SIGMA_TH_RAD * r) ** 2  # the marker's heading std swung by the range
-                var_xy = SIGMA_XY_M**2 + lever
-                rows.append((t[i], *fix, var_xy, var_xy, SIGMA_TH_RAD**2, j, r, *rel))
+    for i in range(0, len(t), 3):
+        for j, rel, r in scene.visible(i):
+            rel[:2] += rng.normal(0.0, NOISE_M, 2)
+            fix = compose(mapped[j], inverse(rel))
+            lever = (SIGMA_TH_RAD * r) ** 2  # the marker's heading std swung by the range
+            var_xy = SIGMA_XY_M**2 + lever
+            rows.append((t[i], *fix, var_xy, var_xy, SIGMA_TH_RAD**2, j, r, *rel))
     columns = ["t", "x", "y", "theta", "var_x", "var_y", "var_theta", "beacon_id", "range"]
     beacon = pd.DataFrame(rows, columns=[*columns, "rel_x", "rel_y", "rel_theta"])
     zero = {"x_m": 0.0, "y_m": 0.0, "theta_rad": 0.0}
