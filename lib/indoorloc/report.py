@@ -429,11 +429,7 @@ def fix_error_correlation(log: Log, edges_s=FIX_LAG_EDGES_S) -> pd.DataFrame:
     if gt is None or b is None or any(c not in b for c in need):
         raise ValueError(f"fix_error_correlation needs a reference and beacon columns {need}")
     t = b["t"].to_numpy(dtype=float)
-    tg = gt["t"].to_numpy(dtype=float)
-    th = np.unwrap(gt["theta"].to_numpy(dtype=float))
-    ref = np.column_stack(
-        [np.interp(t, tg, gt["x"]), np.interp(t, tg, gt["y"]), np.interp(t, tg, th)]
-    )
+    ref = _pose_at(gt, t)
     e = b[["x", "y", "theta"]].to_numpy(dtype=float) - ref
     e[:, 2] = wrap_angle(e[:, 2])
     z = e / np.sqrt(b[["var_x", "var_y", "var_theta"]].to_numpy(dtype=float))
@@ -457,6 +453,15 @@ def fix_error_correlation(log: Log, edges_s=FIX_LAG_EDGES_S) -> pd.DataFrame:
             row[f"corr_{name}"] = float(np.corrcoef(u, v)[0, 1]) if m.sum() > 2 else math.nan
         rows.append(row)
     return pd.DataFrame(rows).set_index("lag (s)")
+
+
+def _pose_at(frame: pd.DataFrame, t_s: np.ndarray) -> np.ndarray:
+    """``frame``'s pose (N, 3) linearly interpolated at ``t_s``; the heading unwrapped
+    first and left unwrapped (callers wrap their differences)."""
+    t = frame["t"].to_numpy(dtype=float)
+    th = np.unwrap(frame["theta"].to_numpy(dtype=float))
+    xy = [np.interp(t_s, t, frame[c].to_numpy(dtype=float)) for c in ("x", "y")]
+    return np.column_stack([*xy, np.interp(t_s, t, th)])
 
 
 def _robust_std(e: np.ndarray) -> float:
@@ -486,11 +491,7 @@ def sighting_error(log: Log) -> pd.DataFrame:
     markers = marker_map(log.meta)
     stated = point_noise(log)
     t = b["t"].to_numpy(dtype=float)
-    tg = gt["t"].to_numpy(dtype=float)
-    th = np.unwrap(gt["theta"].to_numpy(dtype=float))
-    ref = np.column_stack(
-        [np.interp(t, tg, gt["x"]), np.interp(t, tg, gt["y"]), np.interp(t, tg, th)]
-    )
+    ref = _pose_at(gt, t)
     keep = scored_mask(gt, t)
     m = np.array([markers[int(j)][0] for j in b["beacon_id"]])
     d = m - ref[:, :2]
@@ -661,11 +662,7 @@ def reference_vs_dead_reckoning(
     """
     tg = ground_truth["t"].to_numpy(dtype=float)
     keep = scored_mask(ground_truth, tg)
-    t = track["t"].to_numpy(dtype=float)
-    o = np.column_stack(
-        [np.interp(tg, t, track[c].to_numpy(dtype=float)) for c in ("x", "y")]
-        + [np.interp(tg, t, np.unwrap(track["theta"].to_numpy(dtype=float)))]
-    )
+    o = _pose_at(track, tg)
     g = ground_truth[["x", "y"]].to_numpy(dtype=float)
     g_th = np.unwrap(ground_truth["theta"].to_numpy(dtype=float))
     step = float(np.median(np.diff(tg)))
