@@ -23,6 +23,12 @@ Error % of distance (thesis Eq. 27)
 NEES
     ``e^T P^-1 e`` with the pose error ``e`` (heading wrapped) and the estimate's pose
     covariance, averaged over rows that have one; a consistent filter averages 3.
+Log score
+    The negative log-likelihood of the reference pose under the estimate's Gaussian,
+    ``(NEES + log det(2 pi P)) / 2`` per row (:func:`log_score`): a proper scoring rule
+    (Gneiting and Raftery 2007), lowest in expectation for the filter whose mean and
+    covariance are both right, so it can choose between settings where ATE (which ignores
+    the covariance) and NEES (which rewards a covariance that is merely large) cannot.
 """
 
 from __future__ import annotations
@@ -45,6 +51,7 @@ __all__ = [
     "error_pct_at_stops",
     "evaluate",
     "json_safe",
+    "log_score",
     "nees",
     "rpe",
 ]
@@ -143,6 +150,21 @@ def nees(assoc: Association) -> np.ndarray:
     if not ok.any():
         return np.empty(0)
     return np.einsum("ni,ni->n", e, np.linalg.solve(assoc.cov[ok], e[..., None])[..., 0])
+
+
+def log_score(assoc: Association) -> np.ndarray:
+    """Negative log-likelihood (nats) of each row's reference pose under the estimate's
+    Gaussian, ``(e^T P^-1 e + log det(2 pi P)) / 2``, for the rows :func:`nees` scores.
+
+    Lower is better. A covariance too small pays through the NEES term, one too large
+    through the determinant; the mean over rows is minimised, in expectation, by the
+    true error distribution (a proper scoring rule).
+    """
+    ok = np.isfinite(assoc.cov).all(axis=(1, 2))
+    if not ok.any():
+        return np.empty(0)
+    _, logdet = np.linalg.slogdet(2.0 * np.pi * assoc.cov[ok])
+    return 0.5 * (nees(assoc) + logdet)
 
 
 def rpe(assoc: Association, delta_s: float = 1.0) -> dict:
