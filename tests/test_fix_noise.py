@@ -9,7 +9,7 @@ import pandas as pd
 import pytest
 from synthetic import SyntheticRun, make_log, truth
 
-from indoorloc.evaluation import Association, log_score
+from indoorloc.evaluation import Association, block_bootstrap_mean, log_score
 from indoorloc.fix_noise import fix_settings_held_out, fix_variogram
 from indoorloc.logs import Log
 
@@ -103,3 +103,21 @@ def test_held_out_fix_settings_find_fixes_four_times_noisier_than_stated():
     assert held.loc["both", "rows"] == n.sum()
     pooled = np.sqrt(np.sum(n * held.loc[["first", "second"], "ate_rmse_m"] ** 2) / n.sum())
     assert held.loc["both", "ate_rmse_m"] == pytest.approx(pooled)
+
+
+def test_block_bootstrap_of_independent_rows_matches_the_standard_error():
+    n = 20000
+    values = np.random.default_rng(0).standard_normal(n)
+    low, high = block_bootstrap_mean(values, np.arange(n) * 0.1)
+    assert low < 0.0 < high
+    assert (high - low) / 2 == pytest.approx(1.96 / math.sqrt(n), rel=0.3)
+
+
+def test_block_bootstrap_widens_for_errors_that_persist():
+    """Rows that repeat one draw for 10 s: the mean is known only as well as the 200
+    draws allow, not the 20000 rows."""
+    draws = np.random.default_rng(1).standard_normal(200)
+    values = np.repeat(draws, 100)
+    low, high = block_bootstrap_mean(values, np.arange(len(values)) * 0.1)
+    assert low < draws.mean() < high
+    assert (high - low) / 2 == pytest.approx(1.96 / math.sqrt(200), rel=0.35)

@@ -10,6 +10,7 @@ from __future__ import annotations
 import pytest
 
 from indoorloc import datasets
+from indoorloc.fix_noise import fix_settings_held_out, fix_variogram
 from indoorloc.fusion.marker_map import point_options
 from indoorloc.report import (
     analyse,
@@ -51,6 +52,33 @@ def test_enmt482_meets_the_target_outside_the_reference_jumps():
     # online, with the mount from the log: 0.102 m measured; one minute without a marker
     assert s.loc["ekf_scale", "ate_rmse_m"] < 0.11
     assert s.loc["ekf_scale+rts", "ate_rmse_m"] <= 0.10  # issue 10's target, offline
+
+
+def test_enmt482_fixes_from_a_standing_robot_repeat_one_error():
+    log = _log("enmt482")
+    table = fix_variogram(log)
+    standing, moving = table.iloc[0], table.loc["0.1-0.25"]
+    # measured: 2-4 mm standing against a stated 87 mm per fix; 2-3 cm once moving
+    assert max(standing["x_m"], standing["y_m"]) < 0.1 * standing["stated_m"]
+    assert min(moving["x_m"], moving["y_m"]) > 3 * max(standing["x_m"], standing["y_m"])
+
+
+def test_enmt482_fix_settings_held_out_meet_the_target():
+    _, held = fix_settings_held_out(_log("enmt482"))
+    both = held.loc["both"]
+    # issue 10's target online, each half scored with the settings its other half chose
+    # (measured 0.0995 m; the stated settings give 0.102 m)
+    assert both["ate_rmse_m"] <= 0.10
+    # measured NEES 4.1 [2.9, 5.6]: the interval holds 3, the stated settings' does not
+    assert both["nees_low"] <= 3.0 <= both["nees_high"]
+    assert both["base_nees_low"] > 3.0
+    assert both["nees_mean"] < both["base_nees_mean"]
+
+
+def test_mrclam_fix_settings_held_out_confirm_the_default():
+    _, held = fix_settings_held_out(_log("mrclam-ds4-robot3"))
+    assert (held.loc[["first", "second"], "fix_var_factor"] == 4.0).all()
+    assert held.loc["both", "nees_low"] <= 3.0 <= held.loc["both", "nees_high"]
 
 
 def test_enmt482_camera_mount_from_the_log_itself_lowers_error_and_nees():

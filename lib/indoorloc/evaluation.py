@@ -47,6 +47,7 @@ __all__ = [
     "MIN_DISTANCE_M",
     "Association",
     "associate",
+    "block_bootstrap_mean",
     "error_by_distance",
     "error_pct_at_stops",
     "evaluate",
@@ -165,6 +166,29 @@ def log_score(assoc: Association) -> np.ndarray:
         return np.empty(0)
     _, logdet = np.linalg.slogdet(2.0 * np.pi * assoc.cov[ok])
     return 0.5 * (nees(assoc) + logdet)
+
+
+def block_bootstrap_mean(
+    values: np.ndarray, t_s: np.ndarray, block_s: float = 30.0, boot: int = 2000, seed: int = 0
+) -> tuple[float, float]:
+    """95 % interval of the mean of ``values`` (one per row at times ``t_s``) for rows
+    whose errors are correlated in time: the rows are cut into ``block_s`` blocks and the
+    blocks resampled ``boot`` times (``seed`` fixed), each draw the mean of its rows.
+
+    A filter's NEES of one row is much like the next row's, so resampling single rows
+    (``scipy.stats.bootstrap``) would give an interval far too narrow; SciPy has no block
+    bootstrap, hence this one. The block should be longer than the errors' memory (a
+    landmark gap, a marker in view): ENMT482's and MRCLAM's are under 30 s.
+    """
+    v, t = np.asarray(values, dtype=float), np.asarray(t_s, dtype=float)
+    block = np.floor((t - t.min()) / block_s).astype(int)
+    ids, inverse = np.unique(block, return_inverse=True)
+    sums = np.bincount(inverse, weights=v)
+    counts = np.bincount(inverse).astype(float)
+    draws = np.random.default_rng(seed).integers(len(ids), size=(boot, len(ids)))
+    means = sums[draws].sum(axis=1) / counts[draws].sum(axis=1)
+    low, high = np.percentile(means, [2.5, 97.5])
+    return float(low), float(high)
 
 
 def rpe(assoc: Association, delta_s: float = 1.0) -> dict:

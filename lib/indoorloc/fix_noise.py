@@ -25,7 +25,7 @@ import pandas as pd
 
 from . import fusion
 from .calibration.mount import MountCalibration, odometry_track
-from .evaluation import associate, log_score, nees
+from .evaluation import associate, block_bootstrap_mean, log_score, nees
 from .fusion.ekf import SCALE_EKF_PARAMS, EKFParams, sensor_mount
 from .geometry import compose, inverse, relative, wrap_angle
 from .logs import Log
@@ -128,8 +128,10 @@ def fix_settings_held_out(
     estimated from the whole log, which needs no reference); ``method`` then runs online
     over the whole log once per setting of ``grid`` (``base`` with the grid's
     :class:`~indoorloc.fusion.ekf.EKFParams` fields replaced). Each half (split at
-    ``split_s``, default halfway through the fixes) picks the setting of lowest mean log
-    score on its own scored rows; the other half is scored with that pick.
+    ``split_s``, default halfway through the beacon fixes, or the landmark sightings of a
+    log without them; ``min_fix_travel_m`` is then left out of the grid, having nothing
+    to thin) picks the setting of lowest mean log score on its own scored rows; the other
+    half is scored with that pick.
 
     Returns
     -------
@@ -137,20 +139,25 @@ def fix_settings_held_out(
         One row per (setting, half): the grid's fields, ``half``, ``log_score``,
         ``ate_rmse_m``, ``nees_mean``, ``rows``.
     held_out : DataFrame
-        One row per half scored (``first``, ``second``, then ``both`` pooled by rows):
-        the setting picked on the other half, and its ``ate_rmse_m``, ``nees_mean``,
-        ``log_score`` there; beside it, ``base``'s own ATE and NEES on that half.
+        One row per half scored (``first``, ``second``, then ``both``, the two pooled
+        row by row): the setting picked on the other half, and its ``ate_rmse_m``,
+        ``nees_mean`` with a 95 % block-bootstrap interval (``nees_low``, ``nees_high``,
+        :func:`~indoorloc.evaluation.block_bootstrap_mean`), ``log_score`` and ``rows``
+        there; beside them, the same for ``base``'s own setting (``base_*``).
     """
     ready, _ = prepare(log)
     gt = ready.ground_truth
-    if gt is None or ready.beacon is None:
-        raise ValueError("fix_settings_held_out needs a reference and beacon fixes")
-    t = ready.beacon["t"].to_numpy(dtype=float)
+    fixes = ready.beacon if ready.beacon is not None else ready.landmark_obs
+    if gt is None or fixes is None:
+        raise ValueError("fix_settings_held_out needs a reference and beacon or landmark fixes")
+    t = fixes["t"].to_numpy(dtype=float)
     split = 0.5 * (t.min() + t.max()) if split_s is None else float(split_s)
+    if ready.beacon is None:  # thinning acts on beacon fixes only: no settings that tie
+        grid = {k: v for k, v in grid.items() if k != "min_fix_travel_m"}
     names = list(grid)
     settings = [dict(zip(names, v, strict=True)) for v in itertools.product(*grid.values())]
     settings.append({k: getattr(base, k) for k in names})
-    rows = []
+    rows, per_row = [], {}
     for i, setting in enumerate(settings):
         params = replace(base, **setting)
         est = reported_track(
@@ -158,37 +165,49 @@ def fix_settings_held_out(
         )
         a = associate(gt, est)
         ok = np.isfinite(a.cov).all(axis=(1, 2))
+        t_ok = a.t_s[ok]
         keep = scored_mask(gt, a.t_s)[ok]
         err = a.position_error_m[ok]
         score, n = log_score(a), nees(a)
-        for half, side in (("first", a.t_s[ok] < split), ("second", a.t_s[ok] >= split)):
+        for half, side in (("first", t_ok < split), ("second", t_ok >= split)):
             k = keep & side
+            per_row[i, half] = (t_ok[k], n[k], err[k])
             rows.append({
-                **setting, "base": i == len(settings) - 1, "half": half,
+                **setting, "setting": i, "half": half,
                 "log_score": float(np.mean(score[k])),
                 "ate_rmse_m": float(np.sqrt(np.mean(err[k] ** 2))),
                 "nees_mean": float(np.mean(n[k])), "rows": int(k.sum()),
             })  # fmt: skip
     table = pd.DataFrame(rows)
-    on_grid = table[~table["base"]].drop(columns="base")
-    picks = []
+    base_i = len(settings) - 1
+    on_grid = table[table["setting"] != base_i]
+
+    def summary(parts: list, prefix: str = "") -> dict:
+        t, n, err = (np.concatenate(x) for x in zip(*parts, strict=True))
+        low, high = block_bootstrap_mean(n, t)
+        return {
+            f"{prefix}ate_rmse_m": float(np.sqrt(np.mean(err**2))),
+            f"{prefix}nees_mean": float(np.mean(n)),
+            f"{prefix}nees_low": low, f"{prefix}nees_high": high,
+        }  # fmt: skip
+
+    picks, chosen_parts, base_parts = [], [], []
     for half, other in (("first", "second"), ("second", "first")):
         chosen = on_grid[on_grid["half"] == other].sort_values("log_score").iloc[0]
-        scored = on_grid[(on_grid["half"] == half)]
-        for k in names:
-            scored = scored[scored[k] == chosen[k]]
-        ref = table[table["base"] & (table["half"] == half)].iloc[0]
+        mine = table[(table["setting"] == chosen["setting"]) & (table["half"] == half)].iloc[0]
+        chosen_parts.append(per_row[int(chosen["setting"]), half])
+        base_parts.append(per_row[base_i, half])
         picks.append({
             "scored half": half, **{k: chosen[k] for k in names},
-            **scored.iloc[0][["ate_rmse_m", "nees_mean", "log_score", "rows"]].to_dict(),
-            "base_ate_rmse_m": ref["ate_rmse_m"], "base_nees_mean": ref["nees_mean"],
+            **summary([chosen_parts[-1]]), "log_score": mine["log_score"], "rows": mine["rows"],
+            **summary([base_parts[-1]], "base_"),
         })  # fmt: skip
-    held = pd.DataFrame(picks)
-    n = held["rows"].to_numpy(dtype=float)
-    pooled = {"scored half": "both", **{k: math.nan for k in names}, "rows": int(n.sum())}
-    for col in ("ate_rmse_m", "base_ate_rmse_m"):
-        pooled[col] = float(np.sqrt(np.sum(n * held[col] ** 2) / n.sum()))
-    for col in ("nees_mean", "base_nees_mean", "log_score"):
-        pooled[col] = float(np.sum(n * held[col]) / n.sum())
-    held = pd.concat([held, pd.DataFrame([pooled])], ignore_index=True).set_index("scored half")
+    n_rows = sum(p["rows"] for p in picks)
+    score = sum(p["log_score"] * p["rows"] for p in picks) / n_rows
+    picks.append({
+        "scored half": "both", **{k: math.nan for k in names}, **summary(chosen_parts),
+        "log_score": score, "rows": n_rows, **summary(base_parts, "base_"),
+    })  # fmt: skip
+    held = pd.DataFrame(picks).set_index("scored half")
+    on_grid = on_grid.drop(columns="setting")
     return on_grid.reset_index(drop=True), held
