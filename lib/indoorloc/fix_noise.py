@@ -29,7 +29,7 @@ from .evaluation import associate, block_bootstrap_mean, log_score, nees
 from .fusion.ekf import SCALE_EKF_PARAMS, EKFParams, sensor_mount
 from .geometry import compose, inverse, relative, wrap_angle
 from .logs import Log
-from .report import prepare, reported_track, scored_mask
+from .report import _robust_std, prepare, reported_track, scored_mask
 
 __all__ = [
     "FIX_GRID",
@@ -49,10 +49,6 @@ FIX_GRID = {
 from 1 (independent fixes) to 16, and the travel between applied fixes from 0 (every fix)
 to 1 m (about the travel over which :func:`fix_variogram` shows ENMT482's fixes
 decorrelate)."""
-
-
-def _robust_std(e: np.ndarray) -> float:
-    return float(1.4826 * np.median(np.abs(e - np.median(e)))) if len(e) else math.nan
 
 
 def fix_variogram(log: Log, mount=None, edges_m=TRAVEL_EDGES_M) -> pd.DataFrame:

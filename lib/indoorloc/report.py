@@ -35,6 +35,7 @@ from pathlib import Path
 
 import numpy as np
 import pandas as pd
+from scipy.stats import median_abs_deviation
 
 from . import fusion
 from .calibration.mount import (
@@ -465,7 +466,8 @@ def _pose_at(frame: pd.DataFrame, t_s: np.ndarray) -> np.ndarray:
 
 
 def _robust_std(e: np.ndarray) -> float:
-    return float(1.4826 * np.median(np.abs(e - np.median(e))))
+    """1.4826 MAD: the std of a normal sample, unmoved by a few outliers (NaN if empty)."""
+    return float(median_abs_deviation(e, scale="normal")) if len(e) else math.nan
 
 
 def sighting_error(log: Log) -> pd.DataFrame:
