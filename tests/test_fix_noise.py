@@ -61,19 +61,31 @@ def test_fix_variogram_tells_a_standing_robots_copies_from_independent_fixes():
     standing = table.loc["0-0.01"]
     assert standing["pairs"] > 100
     assert standing["x_m"] < 1e-6 and standing["y_m"] < 1e-6
-    # moving, the two fixes' errors are independent: their difference spreads sqrt(2) sigma
     moving = table.loc["0.1-0.25"]
     assert moving["pairs"] > 100
-    for axis in ("x_m", "y_m"):
-        assert moving[axis] == pytest.approx(math.sqrt(2) * SIGMA_M, rel=0.2)
+    assert min(moving["x_m"], moving["y_m"]) > SIGMA_M
     assert standing["stated_m"] == pytest.approx(SIGMA_M)
 
 
-def test_fix_variogram_needs_marker_ids():
+def test_fix_variogram_of_independent_fixes_counts_a_turn_on_the_spot_as_travel():
+    """Fixes with independent errors differ by sqrt(2) sigma at every travel, and the
+    turn on the spot (8 mm of wheel travel per step) moves the view like a drive."""
+    run = SyntheticRun(segments=((0.2, 0.0, 20.0), (0.0, 0.5, 10.0)), beacon_noise_m=SIGMA_M)
+    log = make_log(run, 2)
+    fixes = log.beacon.copy()
+    fixes["var_x"] = fixes["var_y"] = SIGMA_M**2
+    log = Log(log.meta, {**log.streams, "beacon": fixes})  # no beacon_id: one beacon
+    table = fix_variogram(log, mount=(0.0, 0.0, 0.0))
+    assert table.loc["0-0.01", "pairs"] >= 90  # the turn's successive fixes
+    for travel in ("0-0.01", "0.1-0.25", "0.5-1"):
+        for axis in ("x_m", "y_m"):
+            assert table.loc[travel, axis] == pytest.approx(math.sqrt(2) * SIGMA_M, rel=0.25)
+
+
+def test_fix_variogram_needs_fixes():
     log = _marker_log()
-    streams = dict(log.streams)
-    streams["beacon"] = log.beacon.drop(columns="beacon_id")
-    with pytest.raises(ValueError, match="beacon_id"):
+    streams = {k: v for k, v in log.streams.items() if k != "beacon"}
+    with pytest.raises(ValueError, match="beacon"):
         fix_variogram(Log(log.meta, streams))
 
 

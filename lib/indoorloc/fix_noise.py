@@ -24,12 +24,12 @@ import numpy as np
 import pandas as pd
 
 from . import fusion
-from .calibration.mount import MountCalibration, odometry_track
 from .evaluation import associate, block_bootstrap_mean, log_score, nees
 from .fusion.ekf import SCALE_EKF_PARAMS, EKFParams, sensor_mount
 from .geometry import compose, inverse, relative, wrap_angle
 from .logs import Log
 from .report import _robust_std, prepare, reported_track, scored_mask
+from .robot import PIONEER_3DX
 
 __all__ = [
     "FIX_GRID",
@@ -51,46 +51,61 @@ to 1 m (about the travel over which :func:`fix_variogram` shows ENMT482's fixes
 decorrelate)."""
 
 
-def fix_variogram(log: Log, mount=None, edges_m=TRAVEL_EDGES_M) -> pd.DataFrame:
-    """How two fixes from one marker disagree, against the wheel travel between them.
+def _pairs_within(s: np.ndarray, reach: float) -> tuple[np.ndarray, np.ndarray]:
+    """Index pairs ``(i, j)``, ``i < j``, of a non-decreasing ``s`` with ``s_j - s_i < reach``."""
+    end = np.searchsorted(s, s + reach, side="left")
+    counts = end - np.arange(len(s)) - 1
+    i = np.repeat(np.arange(len(s)), counts)
+    j = i + 1 + (np.arange(len(i)) - np.repeat(np.cumsum(counts) - counts, counts))
+    return i, j
 
-    For every pair of fixes of one marker (``beacon_id``), the earlier fix is carried to
-    the later one's time by the odometry's motion (:func:`~indoorloc.calibration.mount.
-    odometry_track`) seen from the sensor's ``mount`` (default: the log's
-    ``[sensors.beacon.mount]``; a :class:`~indoorloc.calibration.mount.MountCalibration`
-    also applies its travel and turn scales); the residual is the later fix minus that
-    prediction. No reference enters: for small travel the odometry barely drifts, so the
-    residual is the part of the fix error that changes between the two.
+
+def fix_variogram(log: Log, mount=None, edges_m=TRAVEL_EDGES_M) -> pd.DataFrame:
+    """How two fixes from one marker disagree, against the wheel travel between them
+    (the mean of the two wheels' absolute travel, as :attr:`~indoorloc.fusion.ekf.
+    EKFParams.min_fix_travel_m` counts it).
+
+    For every pair of fixes of one marker (``beacon_id``; a log without it, such as a
+    Northstar's, is one beacon) less than ``edges_m[-1]`` of travel apart, the earlier fix
+    is carried to the later one's time by dead reckoning (``odometry``, from the log's
+    wheels or odometry stream) seen from the sensor's ``mount`` (x, y, theta; default the
+    log's ``[sensors.beacon.mount]``); the residual is the later fix minus that
+    prediction. No reference enters: over a short travel dead reckoning barely drifts,
+    so the residual is the part of the fix error that changed between the two.
 
     Returns
     -------
     DataFrame
         One row per travel bin: ``pairs``, median time lag, the residual's robust std per
         axis (1.4826 MAD, ``x_m``, ``y_m``, ``theta_deg``), and ``stated_m``, the median
-        std the log states for one fix (root of the mean of ``var_x`` and ``var_y``).
-        Independent fixes would give about ``sqrt(2) * stated_m`` already in the first bin.
+        std the log states for one fix (root of the mean of ``var_x`` and ``var_y``; NaN
+        when it states none). Independent fixes would give about ``sqrt(2) * stated_m``
+        already in the first bin.
     """
     b = log.beacon
-    if b is None or "beacon_id" not in b or log.odometry is None:
-        raise ValueError("fix_variogram needs beacon fixes with beacon_id and odometry")
-    speed, yaw = 1.0, 1.0
-    if isinstance(mount, MountCalibration):
-        speed, yaw, mount = mount.speed_scale, mount.yaw_scale, mount.mount
+    if b is None:
+        raise ValueError("fix_variogram needs beacon fixes")
     m = np.asarray(sensor_mount(log.meta, "beacon") if mount is None else mount, dtype=float)
-    od = log.odometry
-    t_od = od["t"].to_numpy(dtype=float)
-    track = odometry_track(od, speed, yaw)
-    travel = np.concatenate([[0.0], np.cumsum(np.abs(od["v"].to_numpy()[1:]) * np.diff(t_od))])
+    track = fusion.localize(log, "odometry")
+    t_dr = track["t"].to_numpy(dtype=float)
+    pose = track[["x", "y", "theta"]].to_numpy(dtype=float, copy=True)
+    pose[:, 2] = np.unwrap(pose[:, 2])
+    # wheel travel as min_fix_travel_m counts it: the mean of the two wheels' absolute
+    # travel, so that turning on the spot, which moves the view, counts
+    half_turn = 0.5 * (log.robot or PIONEER_3DX).wheelbase_m * np.diff(pose[:, 2])
+    chord = np.hypot(*np.diff(pose[:, :2], axis=0).T)
+    step = 0.5 * (np.abs(chord - half_turn) + np.abs(chord + half_turn))
+    travel = np.concatenate([[0.0], np.cumsum(step)])
+    b = b.sort_values("t", kind="stable")
     t = b["t"].to_numpy(dtype=float)
-    base = np.column_stack([np.interp(t, t_od, track[:, k]) for k in range(3)])
-    s = np.interp(t, t_od, travel)
+    base = np.column_stack([np.interp(t, t_dr, pose[:, k]) for k in range(3)])
+    s = np.interp(t, t_dr, travel)
     fix = b[["x", "y", "theta"]].to_numpy(dtype=float)
-    var = b[["var_x", "var_y"]].to_numpy(dtype=float) if "var_x" in b else None
-    ids = b["beacon_id"].to_numpy()
+    ids = b["beacon_id"].to_numpy() if "beacon_id" in b else np.zeros(len(b), dtype=int)
     parts = []
     for j in np.unique(ids):
         k = np.flatnonzero(ids == j)
-        a, c = np.triu_indices(len(k), 1)
+        a, c = _pairs_within(s[k], edges_m[-1])
         a, c = k[a], k[c]
         mm = np.broadcast_to(m, (len(a), 3))
         pred = compose(compose(compose(fix[a], inverse(mm)), relative(base[a], base[c])), mm)
@@ -98,7 +113,11 @@ def fix_variogram(log: Log, mount=None, edges_m=TRAVEL_EDGES_M) -> pd.DataFrame:
         d[:, 2] = wrap_angle(d[:, 2])
         parts.append(np.column_stack([s[c] - s[a], t[c] - t[a], d]))
     p = np.concatenate(parts)
-    stated = math.sqrt(float(np.median(var.mean(axis=1)))) if var is not None else math.nan
+    stated = (
+        math.sqrt(float(np.median(b[["var_x", "var_y"]].to_numpy(dtype=float).mean(axis=1))))
+        if "var_x" in b
+        else math.nan
+    )
     rows = []
     for lo, hi in itertools.pairwise(edges_m):
         q = p[(p[:, 0] >= lo) & (p[:, 0] < hi)]
