@@ -1242,7 +1242,10 @@ within 1 s correlate at 0.95 (MRCLAM, against Vicon), the position errors of two
 fiducial fixes from one marker at 0.5-0.8 (ENMT482, against its SLAM pose). A filter
 that takes such readings as independent overweights them, so it is told four times their
 variance (twice the spread: a run of sightings is worth a few). The simulator's sensors
-have independent errors and keep the defaults."""
+have independent errors and keep the defaults. Held out
+(:func:`indoorloc.fix_noise.fix_settings_held_out`), the log score picks this factor on
+both halves of MRCLAM; on both halves of ENMT482 it picks a fix weighed less (8 to 16,
+or a fix per 0.1 m of travel), since the fiducials at a stop repeat one error."""
 
 
 @register_method("ekf_scale")
