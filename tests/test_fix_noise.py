@@ -89,9 +89,8 @@ def test_fix_variogram_needs_fixes():
         fix_variogram(Log(log.meta, streams))
 
 
-def test_held_out_fix_settings_find_fixes_four_times_noisier_than_stated():
-    """Fixes that err four times as far as their stated std: on either half, the log
-    score picks the variance factor 16 over 1 (the stated noise) and 256."""
+def _understated_log() -> Log:
+    """Fixes that err four times as far as their stated std, odometry that drifts."""
     run = SyntheticRun(
         segments=((0.2, 0.0, 30.0), (0.2, 0.2, 30.0)), beacon_every=5, beacon_noise_m=SIGMA_M,
         beacon_noise_rad=0.05, gyro_noise_rad_s=0.01, true_wheelbase_m=0.34,
@@ -100,7 +99,13 @@ def test_held_out_fix_settings_find_fixes_four_times_noisier_than_stated():
     fixes = log.beacon.copy()
     fixes["var_x"] = fixes["var_y"] = (SIGMA_M / 4) ** 2
     fixes["var_theta"] = (0.05 / 4) ** 2
-    log = Log(log.meta, {**log.streams, "beacon": fixes})
+    return Log(log.meta, {**log.streams, "beacon": fixes})
+
+
+def test_held_out_fix_settings_find_fixes_four_times_noisier_than_stated():
+    """Fixes that err four times as far as their stated std: on either half, the log
+    score picks the variance factor 16 over 1 (the stated noise) and 256."""
+    log = _understated_log()
     grid = {"fix_var_factor": (1.0, 16.0, 256.0), "min_fix_travel_m": (0.0,)}
     scores, held = fix_settings_held_out(log, method="ekf", grid=grid)
     assert len(scores) == 2 * 3
@@ -133,3 +138,18 @@ def test_block_bootstrap_widens_for_errors_that_persist():
     low, high = block_bootstrap_mean(values, np.arange(len(values)) * 0.1)
     assert low < draws.mean() < high
     assert (high - low) / 2 == pytest.approx(1.96 / math.sqrt(200), rel=0.35)
+
+
+def test_held_out_fix_settings_for_the_smoother():
+    """Offline the RTS smoother is scored instead: a different estimate, and for fixes
+    four times noisier than stated the picks again beat the stated noise held out."""
+    log = _understated_log()
+    grid = {"fix_var_factor": (1.0, 16.0, 256.0), "min_fix_travel_m": (0.0,)}
+    online, _ = fix_settings_held_out(log, method="ekf_scale", grid=grid)
+    offline, held = fix_settings_held_out(log, method="ekf_scale", grid=grid, smoothed=True)
+    assert not np.allclose(online["ate_rmse_m"], offline["ate_rmse_m"])
+    assert held.loc["both", "nees_mean"] < held.loc["both", "base_nees_mean"]
+    assert (
+        held.loc["both", "log_score"]
+        < offline.loc[offline["fix_var_factor"] == 1.0, "log_score"].mean()
+    )

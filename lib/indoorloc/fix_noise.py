@@ -26,6 +26,7 @@ import pandas as pd
 from . import fusion
 from .evaluation import associate, block_bootstrap_mean, log_score, nees
 from .fusion.ekf import SCALE_EKF_PARAMS, EKFParams, sensor_mount
+from .fusion.smoother import smooth
 from .geometry import compose, inverse, relative, wrap_angle
 from .logs import Log
 from .report import _robust_std, prepare, reported_track, scored_mask
@@ -136,6 +137,7 @@ def fix_settings_held_out(
     grid: dict = FIX_GRID,
     base: EKFParams = SCALE_EKF_PARAMS,
     split_s: float | None = None,
+    smoothed: bool = False,
 ) -> tuple[pd.DataFrame, pd.DataFrame]:
     """Fix settings chosen by the log score on one half of ``log``, scored on the other.
 
@@ -146,7 +148,9 @@ def fix_settings_held_out(
     ``split_s``, default halfway through the beacon fixes, or the landmark sightings of a
     log without them; ``min_fix_travel_m`` is then left out of the grid, having nothing
     to thin) picks the setting of lowest mean log score on its own scored rows; the other
-    half is scored with that pick.
+    half is scored with that pick. ``smoothed``: the same for ``method`` run offline
+    through the RTS smoother (:func:`~indoorloc.fusion.smoother.smooth`), which meets
+    every fix twice, once from each side.
 
     Returns
     -------
@@ -175,9 +179,11 @@ def fix_settings_held_out(
     rows, per_row = [], {}
     for i, setting in enumerate(settings):
         params = replace(base, **setting)
-        est = reported_track(
-            ready, fusion.localize(ready, fusion.make(method, ready, params=params))
-        )
+        if smoothed:
+            track = smooth(ready, method, params=params)
+        else:
+            track = fusion.localize(ready, fusion.make(method, ready, params=params))
+        est = reported_track(ready, track)
         a = associate(gt, est)
         ok = np.isfinite(a.cov).all(axis=(1, 2))
         t_ok = a.t_s[ok]
