@@ -48,8 +48,8 @@ FIX_GRID = {
 }
 """Settings :func:`fix_settings_held_out` chooses among: the variance factor in octaves
 from 1 (independent fixes) to 16, and the travel between applied fixes from 0 (every fix)
-to 1 m (about the travel over which :func:`fix_variogram` shows ENMT482's fixes
-decorrelate)."""
+to 1 m (over which :func:`fix_variogram` shows ENMT482's fixes of one marker drifting
+apart by several centimetres, as much as one fix's robust error)."""
 
 
 def _pairs_within(s: np.ndarray, reach: float) -> tuple[np.ndarray, np.ndarray]:
