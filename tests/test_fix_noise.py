@@ -153,3 +153,9 @@ def test_held_out_fix_settings_for_the_smoother():
         held.loc["both", "log_score"]
         < offline.loc[offline["fix_var_factor"] == 1.0, "log_score"].mean()
     )
+
+
+def test_held_out_fix_settings_need_reference_rows_on_both_sides_of_the_split():
+    log = _understated_log()
+    with pytest.raises(ValueError, match="second half"):
+        fix_settings_held_out(log, method="ekf", grid={"fix_var_factor": (1.0,)}, split_s=1e6)

@@ -192,6 +192,11 @@ def fix_settings_held_out(
         score, n = log_score(a), nees(a)
         for half, side in (("first", t_ok < split), ("second", t_ok >= split)):
             k = keep & side
+            if not k.any():
+                raise ValueError(
+                    f"fix_settings_held_out: no scored reference row in the "
+                    f"{half} half (split at t = {split:.3f} s)"
+                )
             per_row[i, half] = (t_ok[k], n[k], err[k])
             rows.append({
                 **setting, "setting": i, "half": half,
