@@ -175,7 +175,13 @@ def fix_settings_held_out(
         grid = {k: v for k, v in grid.items() if k != "min_fix_travel_m"}
     names = list(grid)
     settings = [dict(zip(names, v, strict=True)) for v in itertools.product(*grid.values())]
-    settings.append({k: getattr(base, k) for k in names})
+    n_grid = len(settings)
+    stated = {k: getattr(base, k) for k in names}
+    if stated in settings:  # base's own setting is a grid point: that run serves both
+        base_i = settings.index(stated)
+    else:
+        base_i = n_grid
+        settings.append(stated)
     rows, per_row = [], {}
     for i, setting in enumerate(settings):
         params = replace(base, **setting)
@@ -205,8 +211,7 @@ def fix_settings_held_out(
                 "nees_mean": float(np.mean(n[k])), "rows": int(k.sum()),
             })  # fmt: skip
     table = pd.DataFrame(rows)
-    base_i = len(settings) - 1
-    on_grid = table[table["setting"] != base_i]
+    on_grid = table[table["setting"] < n_grid]
 
     def summary(parts: list, prefix: str = "") -> dict:
         t, n, err = (np.concatenate(x) for x in zip(*parts, strict=True))
