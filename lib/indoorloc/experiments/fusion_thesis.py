@@ -179,8 +179,10 @@ def run_methods(log: Log, methods=THESIS_METHODS, **kwargs) -> dict[str, pd.Data
 def score(log: Log, estimates: dict[str, pd.DataFrame]) -> dict:
     """Per method: :func:`~indoorloc.evaluation.evaluate`, and Eq. 27 at the stops.
 
-    ``stops_pct`` is the thesis's own measure: the error % of distance at the end of
-    every stop (min, mean, max), the robot standing on a measured mark.
+    ``stops_pct`` is the stricter reading of the thesis's measure: the error % of
+    distance at the end of every stop (min, mean, max), the robot standing on a measured
+    mark. ``end_pct`` is the thesis's own reading (chapter "Experiments and results"):
+    Eq. 27 once per run, at its last stop.
     """
     out = {}
     for name, est in estimates.items():
@@ -193,6 +195,7 @@ def score(log: Log, estimates: dict[str, pd.DataFrame]) -> dict:
             "max": float(pct.max()) if pct.size else math.nan,
             "n": int(pct.size),
         }
+        r["end_pct"] = float(pct[-1]) if pct.size else math.nan
         out[name] = r
     return out
 
