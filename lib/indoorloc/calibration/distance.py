@@ -1,8 +1,10 @@
 """The odometry's distance scale from straight runs over a measured line (beyond the thesis).
 
-The thesis calibrates the wheelbase alone (Sec. 4.2, Eq. 8) and takes both wheels at
-their nominal radius, so a common error of the wheels' effective rolling radius (a
-loaded or worn tyre) goes straight into every distance odometry reports. Neither
+The thesis sets out to compensate the wheelbase and the wheel-radius differences
+(Sec. 4.2), but its one parameter epsilon (Eq. 8) corrects the wheelbase, with both
+wheels assumed equal and at their nominal radius, so a common error of the wheels'
+effective rolling radius (a loaded or worn tyre) goes straight into every distance
+odometry reports. Neither
 UMBmark's squares nor the protractor turns can see it: a square driven on odometry
 closes whatever the wheels' size, and a turn on the spot depends on the ratio of the
 radius to the wheelbase, which epsilon absorbs. A straight run over a measured

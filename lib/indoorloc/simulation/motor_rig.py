@@ -122,7 +122,7 @@ def steady_speed_rad_s(motor: MotorParams, voltage_v: float) -> float:
 
 @dataclass(frozen=True)
 class TachometerParams:
-    """A hand-held optical tachometer, the thesis's reference."""
+    """An external optical tachometer, the thesis's reference (Sec. 2.1.3, 4.4)."""
 
     gate_s: float = 0.1
     """It counts reflective-tape passes over a gate and shows the mean speed."""

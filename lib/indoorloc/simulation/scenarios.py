@@ -58,8 +58,9 @@ diameter, as a fraction: read off the thesis's own Table 3. On experiment 1's st
 lines gyrodometry holds the heading (the gyro) and its error is then only along the
 track, the distance scale times the distance: a constant error % of distance, which is
 what the thesis reports for it (4.5-5 %, the narrowest band of the table; 4.75 % is its
-centre). The thesis calibrated the wheelbase alone (Sec. 4.2: "the radius of the two
-wheels are assumed to be the same", and nominal), so nothing removed such an error; a
+centre). The thesis's one calibration parameter epsilon corrects the wheelbase (Sec. 4.2: "the
+radius of the two wheels are assumed to be the same", and nominal), so nothing removed
+such an error; a
 loaded tyre rolls on a smaller radius than its nominal one. Table 3's sign is not
 known (it reports magnitudes); the tyres are taken to be the smaller."""
 
