@@ -1,0 +1,251 @@
+"""The reproduction scorecard: every thesis table, figure group and claim beside ours.
+
+One function, :func:`scorecard`, runs the registered experiments that hold the book's
+numbers (through the Monte Carlo runner, so a result computed for a chapter is the same
+cached result here) and turns them into one row per thesis item with a verdict:
+
+``reproduced``
+    our value (or its 95 % interval) meets the thesis's number or range;
+``disagrees``
+    it does not; the row gives the reason;
+``fitted``
+    a model parameter was chosen to land on this very number, so agreement is an input
+    to the simulation, not evidence;
+``built``
+    a feature, method or piece of future work the thesis describes without a number,
+    rebuilt and measured here.
+
+Chapters quote their verdicts from this module's :data:`FITTED` and :func:`scorecard`,
+so two chapters cannot give the thesis two verdicts.
+"""
+
+from __future__ import annotations
+
+import pandas as pd
+
+from . import register
+
+__all__ = [
+    "FITTED",
+    "VERDICTS",
+    "northstar_rows",
+    "scorecard",
+    "table2_rows",
+    "table3_claims",
+    "table3_rows",
+]
+
+VERDICTS = ("reproduced", "disagrees", "fitted", "built")
+
+FITTED = {
+    ("Table 3", "experiment 1", "gyrodometry"): (
+        "the lab robot's tyre scale (DISTANCE_SCALE_ERROR) is this band's centre"
+    ),
+    ("Table 2", "low", "classical"): "the rig's sampling jitter was chosen to land this row",
+    ("Table 2", "high", "classical"): "the rig's sampling jitter was chosen to land this row",
+    ("Sec. 4.5", "linear law", "convergence"): "the motor's inertia was fitted to it",
+    ("Sec. 4.7", "Northstar", "mean within 2 m"): (
+        "the Northstar model's parameters were fitted to the thesis's Northstar figures"
+    ),
+    ("Sec. 4.7", "Northstar", "largest at 2 m"): (
+        "the Northstar model's parameters were fitted to the thesis's Northstar figures"
+    ),
+    ("Sec. 4.7", "Northstar", "largest at 2.5 m"): (
+        "the Northstar model's parameters were fitted to the thesis's Northstar figures"
+    ),
+}
+"""Items whose agreement with the thesis was put into the simulation, with why."""
+
+_DISAGREE_REASONS = {
+    "experiment 2": (
+        "our stand-in for the undescribed Fig. 41 path ends inside Northstar's good disc"
+    ),
+    "northstar_at_3m": "the Northstar model's far field is too pessimistic at 3 m",
+    "Table 2": "the thesis's 1 ms counting window cannot reach this; see the speed chapter",
+}
+
+
+def _verdict(key, lo: float, hi: float, thesis_lo: float, thesis_hi: float) -> str:
+    if key in FITTED:
+        return "fitted"
+    return "reproduced" if lo <= thesis_hi and hi >= thesis_lo else "disagrees"
+
+
+def _fmt_range(lo: float, hi: float) -> str:
+    return f"{lo:.3g}" if lo == hi else f"{lo:.3g}–{hi:.3g}"
+
+
+def table3_rows(table: dict) -> list[dict]:
+    """Table 3's cells, each with our mean and 95 % interval over seeds (thesis reading)."""
+    from .fusion_thesis import THESIS_TABLE3_PCT
+
+    cells = {
+        "experiment1": {
+            "odometry": "odometry",
+            "gyrodometry": "gyrodometry",
+            "northstar_within_2m": "northstar",
+            "northstar_at_3m": None,
+            "method1": "method1",
+            "method2": "method2",
+        },
+        "experiment2": {m: m for m in THESIS_TABLE3_PCT["experiment2"]},
+    }
+    rows = []
+    for exp, methods in cells.items():
+        label = f"experiment {exp[-1]}"
+        for ours_key, thesis_key in methods.items():
+            if ours_key not in table.get(exp, {}):
+                continue
+            lo_t, hi_t = (10.0, 10.0) if thesis_key is None else THESIS_TABLE3_PCT[exp][thesis_key]
+            e = table[exp][ours_key]["error_pct"]
+            ci = e["ci95"]
+            lo, hi = (e["mean"], e["mean"]) if ci[0] is None else (ci[0], ci[1])
+            key = ("Table 3", label, ours_key.replace("_within_2m", ""))
+            verdict = _verdict(key, lo, hi, lo_t, hi_t)
+            reason = FITTED.get(key, "")
+            if verdict == "disagrees":
+                reason = _DISAGREE_REASONS.get(ours_key) or _DISAGREE_REASONS.get(label, "")
+            rows.append(
+                {
+                    "item": "Table 3",
+                    "case": label,
+                    "what": ours_key.replace("_", " "),
+                    "thesis": f"{_fmt_range(lo_t, hi_t)} %",
+                    "ours": f"{e['mean']:.3g} % [{lo:.3g}, {hi:.3g}]",
+                    "verdict": verdict,
+                    "why": reason,
+                }
+            )
+    return rows
+
+
+def table3_claims(table: dict) -> list[dict]:
+    """The thesis's ranking claims from Table 3, checked on the means over seeds."""
+    from .table3 import targets
+
+    rows = []
+    for name, (ok, _) in targets(table).items():
+        exp, claim = name.split(": ", 1)
+        if "ekf" in claim:
+            continue  # our filters' targets, not the thesis's claims
+        rows.append(
+            {
+                "item": "Table 3, ranking",
+                "case": f"experiment {exp[-1]}",
+                "what": claim,
+                "thesis": "holds",
+                "ours": "holds" if ok else "does not hold",
+                "verdict": "reproduced" if ok else "disagrees",
+                "why": "" if ok else _DISAGREE_REASONS.get(f"experiment {exp[-1]}", ""),
+            }
+        )
+    return rows
+
+
+def table2_rows(speed: dict) -> list[dict]:
+    """Table 2's cells: the thesis's four estimators at the two speeds (Eq. 18, %)."""
+    from .speed_estimation import THESIS_TABLE2
+
+    rows = []
+    for case, per_estimator in THESIS_TABLE2.items():
+        for name, (lo_t, hi_t) in per_estimator.items():
+            e = speed[case][name]
+            key = ("Table 2", case, name)
+            verdict = _verdict(key, e["min"], e["max"], lo_t, hi_t)
+            reason = FITTED.get(key, _DISAGREE_REASONS["Table 2"] if verdict == "disagrees" else "")
+            rows.append(
+                {
+                    "item": "Table 2",
+                    "case": f"{case} speed",
+                    "what": name,
+                    "thesis": f"{_fmt_range(lo_t, hi_t)} %",
+                    "ours": f"{_fmt_range(e['min'], e['max'])} %",
+                    "verdict": verdict,
+                    "why": reason,
+                }
+            )
+    return rows
+
+
+def northstar_rows(curve: dict) -> list[dict]:
+    """The thesis's Northstar figures (Sec. 4.7) against the model's error curve."""
+    from .northstar import THESIS
+
+    d = curve["distance_m"]
+
+    def at(series, distance_m):
+        return series[d.index(distance_m)]
+
+    inside = [m for dist, m in zip(d, curve["position_error_m"]["mean"], strict=True)
+              if dist < 2.0]  # fmt: skip
+    cases = (
+        ("mean within 2 m", THESIS["mean_within_2m"]["position_m"], sum(inside) / len(inside)),
+        ("largest at 2 m", THESIS["up_to_at_2m"]["position_m"],
+         at(curve["position_error_m"]["p95"], 2.0)),
+        ("largest at 2.5 m", THESIS["up_to_at_2p5m"]["position_m"],
+         at(curve["position_error_m"]["p95"], 2.5)),
+    )  # fmt: skip
+    rows = []
+    for what, thesis_m, ours_m in cases:
+        key = ("Sec. 4.7", "Northstar", what)
+        rows.append(
+            {
+                "item": "Sec. 4.7, Northstar",
+                "case": "position error",
+                "what": what,
+                "thesis": f"{100 * thesis_m:.3g} cm",
+                "ours": f"{100 * ours_m:.3g} cm",
+                "verdict": "fitted" if key in FITTED else "reproduced",
+                "why": FITTED.get(key, ""),
+            }
+        )
+    return rows
+
+
+def _built(item: str, what: str, thesis: str, ours: str, verdict: str = "built") -> dict:
+    return {"item": item, "case": "", "what": what, "thesis": thesis, "ours": ours,
+            "verdict": verdict, "why": ""}  # fmt: skip
+
+
+def scorecard(seeds: int = 8, executor=None) -> pd.DataFrame:
+    """One row per thesis item: the thesis's number, ours, and a verdict (:data:`VERDICTS`).
+
+    Runs the registered experiments ``table3`` (``seeds`` seeds), ``speed-estimation``,
+    ``northstar-accuracy`` and ``navigation`` through :func:`~indoorloc.experiments.
+    montecarlo.run_trials`, so each is computed once per version of the library.
+    """
+    from .montecarlo import run_trials
+    from .table3 import aggregate, table3_configs, table3_trial
+
+    configs = table3_configs(seed=0, seeds=seeds)
+    table = aggregate(run_trials(table3_trial, configs, executor=executor), configs)
+    names = ("speed-estimation", "northstar-accuracy", "navigation")
+    speed, curve, nav = run_trials(_experiment, [{"name": n} for n in names], executor=executor)
+    rows = [*table2_rows(speed), *northstar_rows(curve), *table3_rows(table),
+            *table3_claims(table)]  # fmt: skip
+    rows.append(
+        _built(
+            "Eq. 25-26, go to pose",
+            "random goals reached within 1 cm and 2°",
+            "reaches its goals (no figure)",
+            f"{nav['converged_fraction']:.0%} of {nav['trials']}",
+            "reproduced" if nav["converged_fraction"] == 1.0 else "disagrees",
+        )
+    )
+    frame = pd.DataFrame(rows, columns=["item", "case", "what", "thesis", "ours", "verdict", "why"])
+    if not frame["verdict"].isin(VERDICTS).all():
+        raise ValueError(f"unknown verdicts: {set(frame['verdict']) - set(VERDICTS)}")
+    return frame
+
+
+def _experiment(name: str) -> dict:
+    from . import run
+
+    return run(name)
+
+
+@register("reproduction", "the reproduction scorecard: every thesis item, ours, and a verdict")
+def reproduction(seed: int = 0, seeds: int = 1, quick: bool = False) -> dict:
+    frame = scorecard(seeds=2 if quick else max(seeds, 8))
+    counts = frame["verdict"].value_counts().to_dict()
+    return {"rows": frame.to_dict(orient="records"), "verdicts": counts, "items": len(frame)}
