@@ -1,4 +1,8 @@
-"""``indoorloc validate DIR``: check a log; one line per problem, non-zero exit if any."""
+"""``indoorloc validate DIR``: check a log; one line per problem, non-zero exit if any.
+
+Warnings (an unknown key under ``[sensors.*]``, a sensor whose stream the log lacks) are
+printed too, and do not fail the check.
+"""
 
 from __future__ import annotations
 
@@ -17,7 +21,7 @@ def handle(args) -> int:
     log, problems = check_log(args.log)
     for problem in problems:
         print(f"{args.log.rstrip('/')}/{problem}", file=sys.stderr)
-    if problems:
+    if any(not p.warning for p in problems):
         return 1
     rows = ", ".join(f"{name} {len(frame)}" for name, frame in log.streams.items())
     print(f"{args.log}: ok ({rows})")

@@ -30,6 +30,7 @@ import numpy as np
 import pandas as pd
 
 from ..logs import STREAMS, Log, Message
+from ..logs.sensors import sensor_mount
 from ..robot import PIONEER_3DX, DiffDriveParams
 
 __all__ = [
@@ -165,23 +166,12 @@ def make(name: str, log: Log | None = None, **kwargs) -> Estimator:
     robot = (log.robot if log is not None else None) or PIONEER_3DX
     if log is not None and log.landmarks is not None and getattr(cls, "uses_landmark_map", False):
         kwargs.setdefault("landmarks", log.landmarks)  # landmarks.csv: the map, not a stream
-    est = cls(robot=robot, meta=(log.meta if log is not None else None), **kwargs)
+    from .noise import with_sample_rates  # a stated per-sample noise needs the stream's rate
+
+    est = cls(robot=robot, meta=(with_sample_rates(log) if log is not None else None), **kwargs)
     if log is not None:
         est.streams_available = frozenset(log.streams)
     return est
-
-
-def sensor_mount(meta: dict, *names: str) -> np.ndarray:
-    """Mounting pose (x_m, y_m, theta_rad) of the first sensor of ``names`` in ``meta``.
-
-    The identity when none is given: a sensor without a mount sits on the base frame.
-    """
-    sensors = meta.get("sensors", {}) if meta else {}
-    for name in names:
-        m = sensors.get(name, {}).get("mount") if isinstance(sensors.get(name), dict) else None
-        if m:
-            return np.array([m["x_m"], m["y_m"], m["theta_rad"]], dtype=float)
-    return np.zeros(3)
 
 
 def start_pose(log: Log) -> tuple[float, np.ndarray]:

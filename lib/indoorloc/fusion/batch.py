@@ -22,9 +22,11 @@ import numpy as np
 
 from ..geometry import wrap_angle
 from ..logs import Log
+from ..logs.sensors import sensor_mount, sensor_param
 from ..robot import PIONEER_3DX, DiffDriveParams
 from .base import start_pose
-from .ekf import EKFParams, _calibration, _chi2_gates, sensor_mount, sensor_param
+from .ekf import EKFParams, _calibration, _chi2_gates
+from .noise import beacon_variances, resolve, with_sample_rates
 
 __all__ = ["BatchEKF", "run_logs"]
 
@@ -49,8 +51,8 @@ class BatchEKF:
     ):
         self.M = int(n_runs)
         self.robot = robot or PIONEER_3DX
-        self.params = params or EKFParams()
-        self.beacon_mount = sensor_mount(meta or {}, "beacon")
+        self.params = resolve(meta, params or EKFParams())  # the log's stated noise wins
+        self.beacon_mount = sensor_mount(meta, "beacon")
         self._gates = _chi2_gates(self.params.gate_prob)
 
     def start(self, pose0) -> None:
@@ -84,7 +86,8 @@ class BatchEKF:
             q_th = np.where(
                 moving,
                 p.wheel_heading_var_rad2_per_m * np.abs(dP)
-                + p.wheel_heading_var_rad2_per_rad * np.abs(dth),
+                + p.wheel_heading_var_rad2_per_rad * np.abs(dth)
+                + p.wheel_heading_var_rad2_per_s * dt,
                 0.0,
             )
         m = x[:, 2] + 0.5 * dth
@@ -94,7 +97,7 @@ class BatchEKF:
         F[:, 0, 2], F[:, 1, 2] = -dy, dx
         F[:, 0, 3], F[:, 1, 3], F[:, 2, 3] = -0.5 * dy * f23, 0.5 * dx * f23, f23
         P = F @ P @ F.transpose(0, 2, 1)
-        qa = p.travel_var_m2_per_m * np.abs(dP)
+        qa = p.travel_var_m2_per_m * np.abs(dP) + np.where(dP != 0, p.travel_var_m2_per_s * dt, 0.0)
         ql = p.lateral_var_m2_per_m * np.abs(dP)
         hx, hy = -0.5 * dy, 0.5 * dx
         P[:, 0, 0] += qa * c * c + ql * s * s + q_th * hx * hx
@@ -156,12 +159,12 @@ class BatchEKF:
         mx, my, mt = self.beacon_mount
         c, s = np.cos(x[:, 2]), np.sin(x[:, 2])
         px, py = x[:, 0] + c * mx - s * my, x[:, 1] + s * mx + c * my
-        if var is None:
-            d = np.hypot(px - p.beacon.origin_xy_m[0], py - p.beacon.origin_xy_m[1])
-            e = np.maximum(0.0, d - p.beacon.knee_m) ** 2
-            sxy = p.beacon.xy_std_m + p.beacon.xy_growth_m_per_m2 * e
-            sth = p.beacon.theta_std_rad + p.beacon.theta_growth_rad_per_m2 * e
-            var = np.column_stack([sxy * sxy, sxy * sxy, sth * sth])
+        row = (
+            None
+            if var is None
+            else {"var_x": var[:, 0], "var_y": var[:, 1], "var_theta": var[:, 2]}
+        )
+        var = np.column_stack(beacon_variances(p.beacon, px, py, row, p.fix_var_factor))
         R = np.zeros((M, 3, 3))
         R[:, 0, 0], R[:, 1, 1], R[:, 2, 2] = var[:, 0], var[:, 1], var[:, 2]
         pred = x[:, 2] + mt
@@ -218,7 +221,8 @@ def run_logs(
     params = params or EKFParams()
     if params.min_fix_travel_m > 0:
         raise ValueError("run_logs applies every beacon fix; use EKF for min_fix_travel_m > 0")
-    ekf = BatchEKF(len(logs), robot, lg0.meta, params)
+    ekf = BatchEKF(len(logs), robot, with_sample_rates(lg0), params)
+    params = ekf.params
     t0 = min(float(f["t"].iloc[0]) for f in lg0.streams.values() if "t" in f and len(f))
     if pose0 is None:  # each run's own first reference pose, as localize() starts
         pose0 = np.array([start_pose(lg)[1] for lg in logs])

@@ -66,7 +66,9 @@ from scipy.stats import chi2
 
 from ..estimators.odometry import wheel_velocities
 from ..geometry import angle_diff, wrap_angle
+from ..logs.sensors import sensor_mount, sensor_param, sensors_for
 from .base import Estimator, register_method
+from .noise import beacon_variances, landmark_variances, resolve, stated_gyro_bias
 
 __all__ = [
     "EKF",
@@ -93,38 +95,12 @@ __all__ = [
     "unicycle_step",
 ]
 
-SENSOR_NAMES = {
-    "beacon": ("beacon", "northstar"),
-    "landmark_obs": ("landmark_obs", "landmarks", "camera", "landmark"),
-}
-"""Names under ``[sensors.<name>.mount]`` in meta.toml that a stream's sensor may carry."""
-
 TWO_PI = 2.0 * math.pi
 
 
 def _wrap(a: float) -> float:
     # math on one float is ~20x cheaper than geometry.wrap_angle's numpy round trip
     return (a + math.pi) % TWO_PI - math.pi
-
-
-def sensor_param(meta: dict, stream: str, key: str, default):
-    """``[sensors.<name>.params] key`` of the sensor behind ``stream``, else ``default``."""
-    sensors = (meta or {}).get("sensors", {})
-    for name in SENSOR_NAMES.get(stream, (stream,)):
-        params = sensors.get(name, {}).get("params", {})
-        if key in params:
-            return params[key]
-    return default
-
-
-def sensor_mount(meta: dict, stream: str) -> tuple[float, float, float]:
-    """Mounting pose (x_m, y_m, theta_rad) in the base frame of the sensor behind ``stream``."""
-    sensors = (meta or {}).get("sensors", {})
-    for name in SENSOR_NAMES.get(stream, (stream,)):
-        m = sensors.get(name, {}).get("mount")
-        if m:
-            return float(m["x_m"]), float(m["y_m"]), float(m["theta_rad"])
-    return 0.0, 0.0, 0.0
 
 
 @dataclass(frozen=True)
@@ -151,8 +127,8 @@ class BeaconNoise:
 
     def std(self, x_m: float, y_m: float) -> tuple[float, float]:
         """(xy std m, theta std rad) for a detector at (x_m, y_m)."""
-        d = math.hypot(x_m - self.origin_xy_m[0], y_m - self.origin_xy_m[1])
-        e = max(0.0, d - self.knee_m) ** 2
+        d = np.hypot(x_m - self.origin_xy_m[0], y_m - self.origin_xy_m[1])
+        e = np.maximum(0.0, d - self.knee_m) ** 2  # floats or arrays (particles, runs)
         return self.xy_std_m + self.xy_growth_m_per_m2 * e, (
             self.theta_std_rad + self.theta_growth_rad_per_m2 * e
         )
@@ -166,6 +142,12 @@ class EKFParams:
     """Along-track variance per metre travelled: 2 cm after 1 m (wheel size error, slip)."""
     lateral_var_m2_per_m: float = 1e-4
     """Cross-track variance per metre (1 cm after 1 m): keeps P well conditioned."""
+    travel_var_m2_per_s: float = 0.0
+    """Along-track variance per second while moving: a speed sample's own white error
+    (``[sensors.NAME.noise] v_std_m_s``, :func:`indoorloc.fusion.noise.per_second_var`)."""
+    wheel_heading_var_rad2_per_s: float = 0.0
+    """Heading variance per second from the wheels' yaw rate while moving (stated
+    ``omega_std_rad_s``, as ``travel_var_m2_per_s``)."""
     gyro_rate_var_rad2_s: float = 1e-6
     """Heading random walk from the gyro (rad^2/s): ADXRS150's 0.05 deg/s/sqrt(Hz) is
     7.6e-7."""
@@ -316,7 +298,8 @@ def process_noise(p: EKFParams, x, x_new, dt: float, dP: float, q_th: float, g_t
     G = np.zeros((len(x), 2))
     G[:2, 0] = (c, s)
     G[:2, 1] = (-s, c)
-    Q = G @ np.diag([p.travel_var_m2_per_m * abs(dP), p.lateral_var_m2_per_m * abs(dP)]) @ G.T
+    qa = p.travel_var_m2_per_m * abs(dP) + (p.travel_var_m2_per_s * dt if dP else 0.0)
+    Q = G @ np.diag([qa, p.lateral_var_m2_per_m * abs(dP)]) @ G.T
     Q += q_th * np.outer(g_th, g_th)
     Q[3, 3] += p.bias_rw_var_rad2_s3 * dt
     return Q
@@ -336,7 +319,7 @@ def _calibration(meta: dict, robot) -> dict:
         "epsilon": float(cal.get("epsilon", 1.0)),
         "wheelbase_m": robot.wheelbase_m * float(cal.get("epsilon", 1.0)),
         "gyro_scale": scale,
-        "gyro_bias_rad_s": float(cal.get("gyro_bias_rad_s", 0.0)) / scale,
+        "gyro_bias_rad_s": stated_gyro_bias(meta, 0.0) / scale,
     }
 
 
@@ -412,7 +395,7 @@ class EKF(Estimator):
                 wheel_heading_var_rad2_per_m=p.command_heading_var_rad2_per_m,
                 wheel_heading_var_rad2_per_rad=p.command_heading_var_rad2_per_rad,
             )
-        self.params = p
+        self.params = resolve(self.meta, p)  # the log's stated noise wins
         self.landmarks = _landmark_map(landmarks)
         self.beacon_mount = sensor_mount(self.meta, "beacon")
         self.calibration = _calibration(self.meta, self.robot)
@@ -555,8 +538,10 @@ class EKF(Estimator):
             q_th = (p.gyro_rate_var_rad2_s + p.gyro_scale_var_per_rad * abs(w - self._x[3])) * dt
         else:
             gyro, w = False, self._w_wheels
-            q_th = p.wheel_heading_var_rad2_per_m * abs(dP) + (
-                p.wheel_heading_var_rad2_per_rad * abs(w * dt)
+            q_th = (
+                p.wheel_heading_var_rad2_per_m * abs(dP)
+                + (p.wheel_heading_var_rad2_per_rad * abs(w * dt))
+                + p.wheel_heading_var_rad2_per_s * dt
             )
         if self._track is not None:
             dth = (w - self._x[3]) * dt if gyro else w * dt
@@ -606,7 +591,7 @@ class EKF(Estimator):
         n03, n13, n23 = a03, a13, a23
         # Q: along/cross-track travel noise rotated to the room frame; heading noise enters
         # x, y through the mid-point heading (dx/dth = -dy/2, dy/dth = dx/2).
-        qa = p.travel_var_m2_per_m * abs(dP)
+        qa = p.travel_var_m2_per_m * abs(dP) + (p.travel_var_m2_per_s * dt if dP else 0.0)
         ql = p.lateral_var_m2_per_m * abs(dP)
         hx, hy = -0.5 * dy, 0.5 * dx
         n00 += qa * c * c + ql * s * s + q_th * hx * hx
@@ -658,12 +643,7 @@ class EKF(Estimator):
         p = self.params
         (px, py, pth), H = beacon_model(self._x, self.beacon_mount)
         px, py, pth, H = self._beacon_errors(px, py, pth, H)
-        if "var_x" in d:
-            R = _diag3(float(d["var_x"]), float(d["var_y"]), float(d["var_theta"]))
-        else:
-            sxy, sth = p.beacon.std(px, py)
-            R = _diag3(sxy * sxy, sxy * sxy, sth * sth)
-        R = R * p.fix_var_factor
+        R = _diag3(*beacon_variances(p.beacon, px, py, d, p.fix_var_factor))
         zx, zy, dth = self._delayed_fix_shift(t_s, float(d["x"]), float(d["y"]), pth)
         r_th, ambiguous = self._heading_residual(float(d["theta"]), pth - dth, R[2, 2])
         if ambiguous or not p.use_beacon_heading:
@@ -772,8 +752,8 @@ class EKF(Estimator):
         if math.hypot(lm[0] - sx, lm[1] - sy) < 1e-3:
             return False  # on the landmark: its bearing is undefined
         (r, bearing), H = self._landmark_prediction(lm)
-        sr = max(p.landmark_range_std_m, p.landmark_range_rel * float(d["range"]))
-        R = p.fix_var_factor * np.array([[sr * sr, 0.0], [0.0, p.landmark_bearing_std_rad**2]])
+        var_r, var_b = landmark_variances(p, float(d["range"]), p.fix_var_factor)
+        R = np.array([[var_r, 0.0], [0.0, var_b]])
         innov = np.array([float(d["range"]) - r, _wrap(float(d["bearing"]) - bearing)])
         return self._update(t_s, "landmark_obs", innov, H, R)
 
@@ -984,7 +964,7 @@ class ColouredBeaconEKF(FilterpyEKF):
 
     def __init__(self, robot=None, meta=None, params=None, landmarks=None, scale=None,
                  errors: BeaconErrorParams | None = None):  # fmt: skip
-        self.errors = errors or BeaconErrorParams()
+        self.errors = resolve(meta, errors or BeaconErrorParams())
         super().__init__(robot, meta, params, landmarks, scale)
         self.i_err = self.n_state
         self.n_state += 6
@@ -1044,12 +1024,8 @@ class ColouredBeaconEKF(FilterpyEKF):
         if not self._fix_due():
             return False  # before the rescale: a skipped fix leaves the state alone
         e = self.errors
-        if "var_x" in d:
-            vxy = 0.5 * (float(d["var_x"]) + float(d["var_y"]))
-            vth = float(d["var_theta"])
-        else:
-            sxy, sth = e.xy.std(*sensor_xy(self._x, self.beacon_mount))
-            vxy, vth = sxy * sxy, sth * sth
+        vx, vy, vth = beacon_variances(e.xy, *sensor_xy(self._x, self.beacon_mount), d)
+        vxy = 0.5 * (vx + vy)
         slow = 1.0 - e.white_frac
         self._rescale(math.sqrt(slow * vxy), math.sqrt(slow * vth))
         w = e.white_frac
@@ -1106,7 +1082,7 @@ def calibrate_mount_yaw(log, max_range_m: float | None = None, params: EKFParams
     params = params or EKFParams()
     meta = dict(log.meta)
     sensors = {k: dict(v) for k, v in meta.get("sensors", {}).items()}
-    for name in SENSOR_NAMES["beacon"]:
+    for name, _ in sensors_for(meta, "beacon"):
         if "mount" in sensors.get(name, {}):
             sensors[name]["mount"] = {**sensors[name]["mount"], "theta_rad": 0.0}
     meta["sensors"] = sensors

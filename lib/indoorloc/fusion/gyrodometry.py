@@ -45,6 +45,7 @@ import numpy as np
 from scipy.linalg import solve_discrete_are
 
 from .base import Estimator, register_method
+from .noise import resolve
 from .odometry import Calibration, MotionSource, arc_step
 
 __all__ = [
@@ -241,7 +242,7 @@ class Gyrodometry(_GyroMethod):
 
     def __init__(self, robot=None, meta=None, calibration=None, kf: ThesisKFParams | None = None):
         super().__init__(robot, meta, calibration)
-        self.kf_params = kf or ThesisKFParams()
+        self.kf_params = resolve(self.meta, kf or ThesisKFParams(), self.robot)  # stated noise
 
     def start(self, t_s, pose0, cov0=None):
         super().start(t_s, pose0, cov0)

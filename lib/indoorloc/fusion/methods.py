@@ -30,9 +30,11 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..geometry import wrap_angle
-from .base import register_method, sensor_mount
+from ..logs.sensors import sensor_mount
+from .base import register_method
 from .gyrodometry import Gyrodometry
-from .northstar import BEACON_SENSOR_NAMES, THESIS_WINDOW_N, Northstar
+from .noise import resolve
+from .northstar import THESIS_WINDOW_N, Northstar
 
 __all__ = ["THESIS_RADIUS_M", "Method1", "Method2", "Method2Params"]
 
@@ -168,9 +170,9 @@ class Method2(_HomeRadius, Gyrodometry):
         home_xy_m=None,
     ):
         super().__init__(robot, meta, calibration, kf)
-        self.params = params or Method2Params()
+        self.params = resolve(self.meta, params or Method2Params())  # stated noise wins
         self._init_home(home_xy_m, self.params.radius_m)
-        self.mount = sensor_mount(self.meta, *BEACON_SENSOR_NAMES)
+        self.mount = sensor_mount(self.meta, "beacon")
         self.P = np.diag(np.square(self.params.initial_sigma))
         self.fixes_used = 0
 

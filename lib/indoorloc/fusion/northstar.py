@@ -20,7 +20,8 @@ from collections import deque
 import numpy as np
 
 from ..geometry import compose, inverse
-from .base import Estimator, register_method, sensor_mount
+from ..logs.sensors import sensor_mount
+from .base import Estimator, register_method
 
 __all__ = ["BEACON_SENSOR_NAMES", "THESIS_WINDOW_N", "Northstar"]
 
@@ -28,7 +29,8 @@ THESIS_WINDOW_N = 20
 """Points per average in the thesis's experiment 1 (Sec. 4.9.1)."""
 
 BEACON_SENSOR_NAMES = ("beacon", "northstar")
-"""Where ``meta.toml`` may keep the detector's mount, in order of preference."""
+"""Legacy names of the detector's sensor in ``meta.toml`` (any sensor with ``stream =
+"beacon"`` works: :func:`indoorloc.logs.sensors.sensor_mount`)."""
 
 
 @register_method("northstar")
@@ -46,7 +48,7 @@ class Northstar(Estimator):
         if int(window_n) != window_n or window_n < 1:
             raise ValueError(f"window_n must be a positive integer, found {window_n!r}")
         self.window_n = int(window_n)
-        self.unmount = inverse(sensor_mount(self.meta, *BEACON_SENSOR_NAMES))
+        self.unmount = inverse(sensor_mount(self.meta, "beacon"))
         self._pose = np.zeros(3)
         self._window: deque = deque(maxlen=self.window_n)
 

@@ -28,6 +28,7 @@ from ..estimators.odometry import wheel_velocities
 from ..geometry import wrap_angle
 from ..robot import DiffDriveParams
 from .base import Estimator, register_method
+from .noise import stated_gyro_bias
 
 __all__ = ["CalibratedOdometry", "Calibration", "MotionSource", "Odometry", "arc_step"]
 
@@ -45,7 +46,8 @@ class Calibration:
         gyro_bias_rad_s = 0.0052  # gyro output at rest, subtracted (Sec. 4.3)
         gyro_scale = 1.0        # gyro output = gyro_scale * true rate + bias (Eq. 10)
 
-    Every field is optional; a missing one keeps its identity value.
+    Every field is optional; a missing one keeps its identity value (the bias: the gyro's
+    ``[sensors.gyro.noise] bias_rad_s`` when stated).
     """
 
     epsilon: float = 1.0
@@ -80,6 +82,7 @@ class Calibration:
             if key != "gyro_bias_rad_s" and value <= 0:
                 raise ValueError(f"{where}: must be positive, found {value!r}")
             values[key] = float(value)
+        values["gyro_bias_rad_s"] = stated_gyro_bias(meta, 0.0)  # or the gyro's stated bias
         return cls(**values)
 
     def to_meta(self) -> dict:

@@ -36,8 +36,10 @@ import numpy as np
 
 from ..estimators.odometry import wheel_velocities
 from ..geometry import wrap_angle
+from ..logs.sensors import sensor_mount
 from .base import Estimator, register_method
-from .ekf import BeaconNoise, EKFParams, _calibration, _landmark_map, sensor_mount
+from .ekf import BeaconNoise, EKFParams, _calibration, _landmark_map
+from .noise import beacon_variances, landmark_variances, resolve
 
 __all__ = ["PFParams", "ParticleFilter", "low_variance_resample"]
 
@@ -112,7 +114,7 @@ class ParticleFilter(Estimator):
 
     def __init__(self, robot=None, meta=None, params: PFParams | None = None, landmarks=None):
         super().__init__(robot, meta)
-        self.params = params or PFParams()
+        self.params = resolve(self.meta, params or PFParams())  # the log's stated noise wins
         self.landmarks = _landmark_map(landmarks)
         self.beacon_mount = sensor_mount(self.meta, "beacon")
         self.landmark_mount = sensor_mount(self.meta, "landmark_obs")
@@ -227,8 +229,10 @@ class ParticleFilter(Estimator):
             q_th = (q.gyro_rate_var_rad2_s + q.gyro_scale_var_per_rad * abs(rate)) * dt
         else:
             dth = self._w_wheels * dt
-            q_th = q.wheel_heading_var_rad2_per_m * abs(dP) + (
-                q.wheel_heading_var_rad2_per_rad * abs(dth)
+            q_th = (
+                q.wheel_heading_var_rad2_per_m * abs(dP)
+                + (q.wheel_heading_var_rad2_per_rad * abs(dth))
+                + q.wheel_heading_var_rad2_per_s * dt
             )
         px, py, pth = self._pending
         m = pth + 0.5 * dth
@@ -236,7 +240,8 @@ class ParticleFilter(Estimator):
         k = p.motion_inflation
         va, vl, vt = self._pending_var
         self._pending_var = [
-            va + k * q.travel_var_m2_per_m * abs(dP),
+            va
+            + k * (q.travel_var_m2_per_m * abs(dP) + (q.travel_var_m2_per_s * dt if dP else 0.0)),
             vl + k * q.lateral_var_m2_per_m * abs(dP),
             vt + k * q_th,
         ]
@@ -271,14 +276,8 @@ class ParticleFilter(Estimator):
         p = self.params
         zx, zy, zt = float(d["x"]), float(d["y"]), float(d["theta"])
         sx, sy, st = self._sensor(self.beacon_mount)
-        if "var_x" in d:
-            vxy = np.full(len(sx), 0.5 * (float(d["var_x"]) + float(d["var_y"])))
-            vth = np.full(len(sx), float(d["var_theta"]))
-        else:
-            o = p.beacon.origin_xy_m
-            e = np.maximum(0.0, np.hypot(sx - o[0], sy - o[1]) - p.beacon.knee_m) ** 2
-            vxy = (p.beacon.xy_std_m + p.beacon.xy_growth_m_per_m2 * e) ** 2
-            vth = (p.beacon.theta_std_rad + p.beacon.theta_growth_rad_per_m2 * e) ** 2
+        vx, vy, vth = beacon_variances(p.beacon, sx, sy, d)
+        vxy = 0.5 * (vx + vy)
         lik_xy = np.exp(-0.5 * ((zx - sx) ** 2 + (zy - sy) ** 2) / vxy) / (2 * math.pi * vxy)
         norm_th = 1.0 / np.sqrt(2 * math.pi * vth)
         r0 = wrap_angle(zt - st)
@@ -290,7 +289,8 @@ class ParticleFilter(Estimator):
         area = np.prod(np.subtract(p.floor_max_m, p.floor_min_m))
         lik = (1 - p.outlier_prob) * lik_xy * lik_th + p.outlier_prob / (area * 2 * math.pi)
         self._weigh(
-            lik, fix=("beacon", zx, zy, zt, float(np.sqrt(vxy.min())), float(np.sqrt(vth.min())))
+            lik,
+            fix=("beacon", zx, zy, zt, float(np.sqrt(np.min(vxy))), float(np.sqrt(np.min(vth)))),
         )
 
     def on_landmark_obs(self, t_s: float, d: dict):
@@ -304,8 +304,8 @@ class ParticleFilter(Estimator):
         dx, dy = lm[0] - sx, lm[1] - sy
         r = np.hypot(dx, dy)
         zr, zb = float(d["range"]), float(d["bearing"])
-        sr = max(p.landmark_range_std_m, p.landmark_range_rel * zr)
-        sb = p.landmark_bearing_std_rad
+        var_r, var_b = landmark_variances(p, zr)
+        sr, sb = math.sqrt(var_r), math.sqrt(var_b)
         eb = wrap_angle(zb - (np.arctan2(dy, dx) - st))
         lik = np.exp(-0.5 * ((zr - r) / sr) ** 2 - 0.5 * (eb / sb) ** 2) / (2 * math.pi * sr * sb)
         # outlier density: any range up to the floor's diagonal, any bearing

@@ -20,6 +20,7 @@ from filterpy.kalman import unscented_transform as ut
 from ..geometry import wrap_angle
 from .base import register_method
 from .ekf import EKF, EKFParams, _wrap, process_noise, unicycle_step
+from .noise import beacon_variances, landmark_variances
 
 __all__ = ["UKF"]
 
@@ -151,11 +152,7 @@ class UKF(EKF):
             return np.array([s[0] + c * mx - sn * my, s[1] + sn * mx + c * my, _wrap(s[2] + mt)])
 
         px, py, pth = hx(self.kf.x)
-        if "var_x" in d:
-            R = np.diag([float(d["var_x"]), float(d["var_y"]), float(d["var_theta"])])
-        else:
-            sxy, sth = p.beacon.std(px, py)
-            R = np.diag([sxy * sxy, sxy * sxy, sth * sth])
+        R = np.diag(beacon_variances(p.beacon, px, py, d, p.fix_var_factor))
         zx, zy, dth = self._delayed_fix_shift(t_s, float(d["x"]), float(d["y"]), pth)
         r_th, ambiguous = self._heading_residual(float(d["theta"]), pth - dth, R[2, 2])
         if ambiguous or not p.use_beacon_heading:
@@ -182,7 +179,6 @@ class UKF(EKF):
             return np.array([math.hypot(dx, dy), _wrap(math.atan2(dy, dx) - s[2] - mt)])
 
         zr = float(d["range"])
-        sr = max(p.landmark_range_std_m, p.landmark_range_rel * zr)
-        R = np.diag([sr * sr, p.landmark_bearing_std_rad**2])
+        R = np.diag(landmark_variances(p, zr, p.fix_var_factor))
         z = np.array([zr, wrap_angle(float(d["bearing"]))])
         return self._ukf_update(t_s, "landmark_obs", z, R, hx, (1,))

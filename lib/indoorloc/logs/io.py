@@ -15,6 +15,7 @@ from ..geometry import Pose
 from ..robot import DiffDriveParams
 from .errors import LogFormatError, LogProblem
 from .schema import FORMAT_VERSION, STREAMS
+from .sensors import check_sensor_streams, sensor_mount
 from .validate import (
     check_across_streams,
     check_motion_present,
@@ -53,9 +54,9 @@ class Log:
         return DiffDriveParams.from_dict(robot) if robot else None
 
     def mount(self, sensor: str) -> Pose:
-        """Mounting pose of ``sensor`` in the base frame (identity when not given)."""
-        m = self.meta.get("sensors", {}).get(sensor, {}).get("mount")
-        return Pose(m["x_m"], m["y_m"], m["theta_rad"]) if m else Pose()
+        """Mounting pose of the sensor behind stream ``sensor`` (or of the sensor so
+        named, e.g. ``northstar``) in the base frame; the identity when not given."""
+        return Pose(*sensor_mount(self.meta, sensor))
 
     def messages(self, streams: tuple[str, ...] | None = None) -> Iterator[Message]:
         """Every timed row of the chosen streams, in time order.
@@ -77,7 +78,11 @@ class Log:
 
 
 def check_log(path: str | Path) -> tuple[Log | None, list[LogProblem]]:
-    """Read a log directory and return it with every problem found (never raises on content)."""
+    """Read a log directory and return it with every problem found (never raises on content).
+
+    The problems include warnings (:attr:`LogProblem.warning`), which :func:`read_log`
+    lets through.
+    """
     path = Path(path)
     if not path.is_dir():
         return None, [LogProblem(str(path), None, None, "not a directory (a log is a directory)")]
@@ -94,6 +99,7 @@ def check_log(path: str | Path) -> tuple[Log | None, list[LogProblem]]:
     present = {s for s in STREAMS if (path / STREAMS[s].file).exists()}
     problems += check_motion_present(present)
     problems += check_across_streams(streams)
+    problems += check_sensor_streams(meta or {}, present)
     if "landmark_obs" in present:
         problems += _check_landmark_ids(streams)
     return Log(meta or {}, streams, path), problems
@@ -119,14 +125,14 @@ def _check_landmark_ids(streams) -> list[LogProblem]:
 def read_log(path: str | Path) -> Log:
     """Read a log directory, raising :class:`LogFormatError` listing every problem."""
     log, problems = check_log(path)
-    if problems:
+    if any(not p.warning for p in problems):
         raise LogFormatError([_prefixed(p, Path(path)) for p in problems])
     return log
 
 
 def _prefixed(p: LogProblem, root: Path) -> LogProblem:
     file = p.file if p.file.startswith("(") or "/" in p.file else str(root / p.file)
-    return LogProblem(file, p.line, p.field, p.message)
+    return LogProblem(file, p.line, p.field, p.message, p.warning)
 
 
 def write_log(log: Log, path: str | Path) -> Path:

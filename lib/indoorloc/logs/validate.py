@@ -29,6 +29,7 @@ from .schema import (
     WHEEL_LAYOUTS,
     Stream,
 )
+from .sensors import check_sensor_keys
 
 # Streams sampled fast enough that a median step above this means "not seconds".
 HIGH_RATE_STREAMS = ("odometry", "wheels", "gyro", "ground_truth")
@@ -285,6 +286,7 @@ def read_meta_checked(path: Path) -> tuple[dict | None, list[LogProblem]]:
         sensors = {}
     for sensor, spec in sensors.items():
         problems += _check_sensor(name, text, sensor, spec)
+    problems += check_sensor_keys(meta, name, lambda section, key: _toml_line(text, section, key))
     return meta, problems
 
 
@@ -322,14 +324,7 @@ def _check_sensor(name: str, text: str, sensor: str, spec) -> list[LogProblem]:
         return [LogProblem(name, None, section, "must be a table")]
     mount = spec.get("mount")
     if mount is None:
-        return [
-            LogProblem(
-                name,
-                _toml_line(text, section, None),
-                f"{section}.mount",
-                f"missing; give {', '.join(MOUNT_FIELDS)}",
-            )
-        ]
+        return []  # on the base frame
     if not isinstance(mount, dict):
         return [
             LogProblem(
