@@ -335,7 +335,7 @@ def sensors_markdown() -> str:
     ]
     for k in SENSOR_KEYS:
         table = f"[sensors.NAME.{k.section}]" if k.section else "[sensors.NAME]"
-        silent = "<br>".join(k.defaults())
+        silent = "; ".join(k.defaults())
         streams = ", ".join(k.streams) if k.streams else "any"
         lines.append(
             f"| `{table} {k.name}` | {k.unit} | {streams} | {silent or '–'} | {k.meaning} |"
