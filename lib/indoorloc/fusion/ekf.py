@@ -68,7 +68,13 @@ from ..estimators.odometry import wheel_velocities
 from ..geometry import angle_diff, wrap_angle
 from ..logs.sensors import sensor_mount, sensor_param, sensors_for
 from .base import Estimator, register_method
-from .noise import beacon_variances, landmark_variances, resolve, stated_gyro_bias
+from .noise import (
+    beacon_variances,
+    landmark_variances,
+    resolve,
+    stated_gyro_bias,
+    with_sample_rates,
+)
 
 __all__ = [
     "EKF",
@@ -1080,7 +1086,7 @@ def calibrate_mount_yaw(log, max_range_m: float | None = None, params: EKFParams
     from .base import localize
 
     params = params or EKFParams()
-    meta = dict(log.meta)
+    meta = dict(with_sample_rates(log))
     sensors = {k: dict(v) for k, v in meta.get("sensors", {}).items()}
     for name, _ in sensors_for(meta, "beacon"):
         if "mount" in sensors.get(name, {}):

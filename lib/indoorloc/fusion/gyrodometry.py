@@ -44,6 +44,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.linalg import solve_discrete_are
 
+from ..logs.sensors import sensor_value
 from .base import Estimator, register_method
 from .noise import resolve
 from .odometry import Calibration, MotionSource, arc_step
@@ -69,8 +70,7 @@ which in ``meta.toml [sensors.gyro] sampling``."""
 
 def gyro_sampling(meta: dict | None) -> str:
     """The gyro's sampling convention from ``meta`` (:data:`GYRO_SAMPLING`)."""
-    spec = ((meta or {}).get("sensors") or {}).get("gyro") or {}
-    value = spec.get("sampling", "instant") if isinstance(spec, dict) else "instant"
+    value = sensor_value(meta, "gyro", "", "sampling", GYRO_SAMPLING[0])
     if value not in GYRO_SAMPLING:
         raise ValueError(
             f"meta.toml: sensors.gyro.sampling: must be one of {', '.join(GYRO_SAMPLING)}, "

@@ -57,6 +57,7 @@ import numpy as np
 import pandas as pd
 
 from ..logs import Log
+from ..logs.sensors import sensor_value
 from .base import register_method
 from .ekf import (
     SCALE_EKF_PARAMS,
@@ -129,7 +130,7 @@ def marker_map(meta: dict) -> dict[int, tuple[np.ndarray, np.ndarray]]:
     Empty when the log has no ``[sensors.beacon.markers]`` table. A covariance that is
     not symmetric positive definite raises ``ValueError`` naming the marker.
     """
-    table = ((meta or {}).get("sensors", {}).get("beacon", {}) or {}).get("markers", {})
+    table = sensor_value(meta, "beacon", "", "markers", {})
     out = {}
     for key, m in table.items():
         c = [float(m[k]) for k in _COV_KEYS]

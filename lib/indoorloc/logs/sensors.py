@@ -44,6 +44,7 @@ __all__ = [
     "sensor_param",
     "sensor_rate_hz",
     "sensor_stream",
+    "sensor_value",
     "sensors_for",
     "sensors_markdown",
     "stated_noise",
@@ -204,12 +205,14 @@ def sensors_for(meta: dict | None, stream: str) -> Iterator[tuple[str, dict]]:
     return iter(found)
 
 
-def _first(meta: dict | None, stream: str, section: str, key: str):
+def sensor_value(meta: dict | None, stream: str, section: str, key: str, default=None):
+    """``key`` of ``[sensors.NAME.<section>]`` (``section`` "" for the sensor's own table)
+    of the first sensor behind ``stream`` that gives it, else ``default``."""
     for _, spec in sensors_for(meta, stream):
         table = spec.get(section) if section else spec
         if isinstance(table, dict) and key in table:
             return table[key]
-    return None
+    return default
 
 
 def sensor_mount(meta: dict | None, *streams: str) -> tuple[float, float, float]:
@@ -226,13 +229,12 @@ def sensor_mount(meta: dict | None, *streams: str) -> tuple[float, float, float]
 
 def sensor_param(meta: dict | None, stream: str, key: str, default):
     """``[sensors.<name>.params] key`` of the sensor behind ``stream``, else ``default``."""
-    value = _first(meta, stream, "params", key)
-    return default if value is None else value
+    return sensor_value(meta, stream, "params", key, default)
 
 
 def sensor_rate_hz(meta: dict | None, stream: str) -> float | None:
     """The stated ``rate_hz`` of the sensor behind ``stream`` (None when not stated)."""
-    value = _first(meta, stream, "", "rate_hz")
+    value = sensor_value(meta, stream, "", "rate_hz")
     return None if value is None else float(value)
 
 
