@@ -27,6 +27,7 @@ from indoorloc.logs.sensors import (
     sensor_param,
     sensors_markdown,
     stated_noise,
+    streams_without_noise,
 )
 from indoorloc.robot import PIONEER_3DX
 
@@ -187,6 +188,15 @@ def test_stated_noise_wins_over_commands_and_variant_settings():
     assert p.fix_var_factor == 4.0  # not a noise of the sensor: the variant's own setting
 
 
+def test_motion_noise_is_read_from_the_sensor_that_states_it():
+    # a simulated log's wheels sensor states its rate only; the odometry's noise is stated
+    meta = {"sensors": {"wheels": {"rate_hz": 10.0}, "odometry": {"noise": {"v_std_m_s": 0.1}}}}
+    log = make_valid_log()  # odometry at 10 Hz
+    p = make("ekf", Log(meta, log.streams)).params
+    assert p.travel_var_m2_per_s == pytest.approx(0.1**2 / 10.0)
+    assert streams_without_noise(meta, ["odometry", "gyro", "ground_truth"]) == ["gyro"]
+
+
 def test_beacon_growth_is_kept_only_when_stated():
     stated = {"sensors": {"beacon": {"noise": {"xy_std_m": 0.05, "theta_growth_rad_per_m2": 0.2}}}}
     b = resolve(stated, EKFParams()).beacon
@@ -329,3 +339,27 @@ def test_stated_noise_reads_only_known_keys_of_the_stream():
     assert replace(EKFParams(), landmark_range_std_m=0.03, landmark_range_rel=0.0) == resolve(
         meta, EKFParams()
     )
+
+
+@pytest.mark.slow
+def test_stated_landmark_noise_makes_the_filter_consistent():
+    # A log whose landmark sensor is three times noisier than EKFParams assumes: silent,
+    # the EKF is overconfident (NEES far above 3); told in meta.toml, it is consistent.
+    from indoorloc.evaluation import associate, nees
+    from indoorloc.experiments.consistent_filter import MatchedConfig, matched_log
+    from indoorloc.fusion import localize
+
+    bearing = math.radians(6.0)
+    truth = replace(EKFParams(), landmark_range_std_m=0.15, landmark_range_rel=0.0,
+                    landmark_bearing_std_rad=bearing)  # fmt: skip
+    cfg = MatchedConfig(duration_s=120.0, beacon_period_s=0.0, landmark_period_s=0.2)
+    log = matched_log(np.random.default_rng(0), cfg, truth)
+    sensors = {k: dict(v) for k, v in log.meta["sensors"].items()}
+    sensors["landmark_obs"]["noise"] = {"range_std_m": 0.15, "bearing_std_rad": bearing}
+    told = Log({**log.meta, "sensors": sensors}, log.streams)
+    score = {
+        name: float(np.mean(nees(associate(lg.ground_truth, localize(lg, "ekf")))))
+        for name, lg in (("silent", log), ("told", told))
+    }
+    assert score["silent"] > 8.0
+    assert 1.5 < score["told"] < 4.5

@@ -64,17 +64,18 @@ def per_second_var(std: float, rate_hz: float) -> float:
 
 
 def motion_stream(meta: dict | None) -> str:
-    """The motion stream whose sensor states the noise or rate: wheels if its does, else
-    odometry if its does, else wheels if a sensor produces it, else odometry."""
-    for test in (_states, lambda m, s: any(True for _ in sensors_for(m, s))):
+    """The motion stream whose sensor states the noise: the first of wheels and odometry
+    that states noise, else that states a rate, else that has a sensor, else odometry."""
+    tests = (
+        lambda s: bool(stated_noise(meta, s)),
+        lambda s: sensor_rate_hz(meta, s) is not None,
+        lambda s: any(True for _ in sensors_for(meta, s)),
+    )
+    for test in tests:
         for s in ("wheels", "odometry"):
-            if test(meta, s):
+            if test(s):
                 return s
     return "odometry"
-
-
-def _states(meta, stream) -> bool:
-    return bool(stated_noise(meta, stream)) or sensor_rate_hz(meta, stream) is not None
 
 
 def _rate(meta: dict | None, stream: str, key: str) -> float:

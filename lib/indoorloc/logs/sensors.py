@@ -48,6 +48,7 @@ __all__ = [
     "sensors_for",
     "sensors_markdown",
     "stated_noise",
+    "streams_without_noise",
 ]
 
 LEGACY_NAMES = {
@@ -251,6 +252,13 @@ def stated_noise(meta: dict | None, stream: str) -> dict[str, float]:
             if key in known and key not in out:
                 out[key] = float(value)
     return out
+
+
+def streams_without_noise(meta: dict | None, present) -> list[str]:
+    """The streams among ``present`` that noise keys apply to but whose sensor states none
+    (their estimators fall back on their defaults): for a report's warnings."""
+    kinds = {s for k in SENSOR_KEYS if k.section == "noise" for s in k.streams}
+    return [s for s in present if s in kinds and not stated_noise(meta, s)]
 
 
 # --------------------------------------------------------------------------- validate
