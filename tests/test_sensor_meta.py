@@ -332,6 +332,12 @@ def test_appendix_lists_every_key_with_the_estimators_defaults():
     assert f"`BeaconNoise.xy_std_m` = {p.beacon.xy_std_m:.4g}" in table
 
 
+def test_a_bad_stated_value_is_a_clear_error():
+    meta = {"sensors": {"laser": {"stream": "landmark_obs", "noise": {"range_std_m": "3 cm"}}}}
+    with pytest.raises(ValueError, match=r"sensors\.laser\.noise\.range_std_m: must be a number"):
+        EKF(meta=meta)
+
+
 def test_stated_noise_reads_only_known_keys_of_the_stream():
     meta = {"sensors": {"laser": {"stream": "landmark_obs",
                                   "noise": {"range_std_m": 0.03, "xy_std_m": 1.0}}}}  # fmt: skip

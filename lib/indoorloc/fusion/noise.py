@@ -69,7 +69,7 @@ def motion_stream(meta: dict | None) -> str:
     tests = (
         lambda s: bool(stated_noise(meta, s)),
         lambda s: sensor_rate_hz(meta, s) is not None,
-        lambda s: any(True for _ in sensors_for(meta, s)),
+        lambda s: bool(sensors_for(meta, s)),
     )
     for test in tests:
         for s in ("wheels", "odometry"):

@@ -27,7 +27,6 @@ from __future__ import annotations
 
 import difflib
 import importlib
-from collections.abc import Iterator
 from dataclasses import dataclass
 
 from .errors import LogProblem
@@ -60,7 +59,6 @@ LEGACY_NAMES = {
 """Sensor names older logs use, and the stream each produces (``landmarks`` is the map's
 file too, but a sensor of that name is the landmark sensor)."""
 
-MOTION = ("odometry", "wheels")
 TIMED = tuple(s for s in STREAMS if STREAMS[s].timed)
 
 
@@ -77,10 +75,6 @@ class SensorKey:
     when_silent: tuple[str, ...] = ()
     """Estimator settings used when the log does not state the key, as
     ``"module:Class.field"`` (looked up on demand), or one plain-text default."""
-
-    @property
-    def path(self) -> str:
-        return f"{self.section}.{self.name}" if self.section else self.name
 
     def defaults(self) -> list[str]:
         """Every entry of :attr:`when_silent` as text, settings as ``Class.field = value``."""
@@ -190,7 +184,7 @@ def _sensors(meta: dict | None) -> dict:
     return sensors if isinstance(sensors, dict) else {}
 
 
-def sensors_for(meta: dict | None, stream: str) -> Iterator[tuple[str, dict]]:
+def sensors_for(meta: dict | None, stream: str) -> list[tuple[str, dict]]:
     """(name, table) of every sensor producing ``stream``, the preferred first: the one
     named after the stream, then the legacy names in :data:`LEGACY_NAMES`' order, then
     the others in the order meta.toml lists them. ``stream`` may also be a sensor's name
@@ -203,7 +197,7 @@ def sensors_for(meta: dict | None, stream: str) -> Iterator[tuple[str, dict]]:
     ]
     rank = [stream, *(n for n, s in LEGACY_NAMES.items() if s == stream)]
     found.sort(key=lambda item: rank.index(item[0]) if item[0] in rank else len(rank))
-    return iter(found)
+    return found
 
 
 def sensor_value(meta: dict | None, stream: str, section: str, key: str, default=None):
@@ -244,12 +238,17 @@ def stated_noise(meta: dict | None, stream: str) -> dict[str, float]:
     key by key), as floats; an unknown key is left out (validate warns of it)."""
     known = {k.name for k in keys_for(stream, "noise")}
     out: dict[str, float] = {}
-    for _, spec in sensors_for(meta, stream):
+    for name, spec in sensors_for(meta, stream):
         table = spec.get("noise")
         if not isinstance(table, dict):
             continue
         for key, value in table.items():
             if key in known and key not in out:
+                if isinstance(value, bool) or not isinstance(value, int | float) or value < 0:
+                    raise ValueError(
+                        f"meta.toml: sensors.{name}.noise.{key}: must be a number >= 0, "
+                        f"found {value!r}"
+                    )
                 out[key] = float(value)
     return out
 
