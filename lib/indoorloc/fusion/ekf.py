@@ -1095,8 +1095,8 @@ def calibrate_mount_yaw(log, max_range_m: float | None = None, params: EKFParams
     est = EKF(log.robot, meta, replace(params, use_beacon_heading=False))
     track = localize(log, est)
     fixes = log.beacon
-    reach = params.beacon.knee_m if max_range_m is None else max_range_m
-    o = params.beacon.origin_xy_m
+    reach = est.params.beacon.knee_m if max_range_m is None else max_range_m  # as stated
+    o = est.params.beacon.origin_xy_m
     near = np.hypot(fixes["x"] - o[0], fixes["y"] - o[1]).to_numpy() <= reach
     t = fixes["t"].to_numpy()[near]
     th = np.interp(t, track["t"], np.unwrap(track["theta"]))
