@@ -9,6 +9,7 @@ parts:
       - file: notebooks/simulated_lab
       - file: notebooks/speed_estimation
       - file: notebooks/calibration
+      - file: notebooks/filtering
       - file: notebooks/gyrodometry
       - file: notebooks/northstar_fusion
       - file: notebooks/consistent_filter
@@ -21,4 +22,5 @@ parts:
   - caption: Appendices
     chapters:
       - file: book/log_format
+      - file: book/glossary
       - file: book/references

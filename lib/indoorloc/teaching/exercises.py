@@ -773,3 +773,82 @@ def check_twin_slip(func, rng: np.random.Generator, result: CheckResult) -> None
             f"{name}: ground speed off by up to {err.max():.3g} m/s, first at step {k} "
             f"({'on' if patch[k] else 'off'} the patch){hint}"
         )
+
+
+def _motion_variant(x, dt, dP, w, midpoint=True, bias_sign=-1.0, half=0.5):
+    """The motion Jacobians computed right, or with one known mistake."""
+    dth = (w - x[3]) * dt
+    m = x[2] + (0.5 * dth if midpoint else 0.0)
+    dx, dy = dP * np.cos(m), dP * np.sin(m)
+    g = np.array([-half * dy, half * dx, 1.0, 0.0])
+    F = np.eye(4)
+    F[0, 2], F[1, 2] = -dy, dx
+    F[:, 3] += g * bias_sign * dt
+    return F, g
+
+
+@exercise(
+    "motion-jacobian",
+    function="motion_jacobians",
+    chapter="filtering",
+    label="ex-filtering-2",
+    summary="F and the heading-noise Jacobian of the EKF's mid-point motion model",
+)
+def check_motion_jacobian(func, rng: np.random.Generator, result: CheckResult) -> None:
+    from ..fusion.ekf import unicycle_step
+
+    cases = [
+        ("standing still", np.array([1.0, 2.0, 0.4, 0.005]), 0.02, 0.0, 0.3),
+        ("straight ahead along x", np.array([0.0, 0.0, 0.0, 0.0]), 0.02, 0.01, 0.0),
+    ]
+    for i in range(8):
+        x = np.array([*rng.uniform(-3, 3, 2), rng.uniform(-np.pi, np.pi), rng.normal(0, 0.01)])
+        dt = float(rng.uniform(0.01, 0.5))
+        cases.append((f"random step ({i + 1})", x, dt, float(rng.uniform(-0.1, 0.3)),
+                      float(rng.uniform(-2.0, 2.0))))  # fmt: skip
+    for name, x, dt, dP, w in cases:
+        _, F, g = unicycle_step(x, dt, dP, w, True)
+        got = call_student(func, x.copy(), dt, dP, w, case=name)
+        result.cases += 1
+        try:
+            g_F, g_g = (np.asarray(v, dtype=float) for v in got)
+        except (TypeError, ValueError):
+            result.problems.append(f"{name}: expected (F, g), got {got!r:.80}")
+            continue
+        if g_F.shape != (4, 4) or g_g.shape != (4,):
+            result.problems.append(
+                f"{name}: F has shape {g_F.shape} and g {g_g.shape}, expected (4, 4) and (4,)"
+            )
+            continue
+        dF, dg = float(np.abs(g_F - F).max()), float(np.abs(g_g - g).max())
+        if dF < 1e-12 and dg < 1e-12:
+            continue
+        mistakes = {
+            "the heading at the start of the step is used, not the mid-point heading": (
+                _motion_variant(x, dt, dP, w, midpoint=False)
+            ),
+            "the model moves along the heading at the start of the step (Euler), so the"
+            " heading increment never moves x and y": _motion_variant(
+                x, dt, dP, w, midpoint=False, half=0.0
+            ),
+            "the bias column has the wrong sign (dth = (w - b) dt falls as b grows)": (
+                _motion_variant(x, dt, dP, w, bias_sign=1.0)
+            ),
+            "the heading noise moves x and y by the whole step, not half of it": (
+                _motion_variant(x, dt, dP, w, half=1.0)
+            ),
+        }
+        cause = next(
+            (
+                m
+                for m, (mF, mg) in mistakes.items()
+                if np.abs(g_F - mF).max() < 1e-12 and np.abs(g_g - mg).max() < 1e-12
+            ),
+            None,
+        )
+        where = [f"F[{r}, {c}]" for r, c in zip(*np.nonzero(np.abs(g_F - F) > 1e-12), strict=True)]
+        where += [f"g[{k}]" for k in np.flatnonzero(np.abs(g_g - g) > 1e-12)]
+        hint = f": it looks like {cause}" if cause else ""
+        result.problems.append(
+            f"{name}: off by up to {max(dF, dg):.3g} in {', '.join(where[:6])}{hint}"
+        )
