@@ -13,6 +13,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from scipy.stats import chi2
 
+from indoorloc.calibration.mount import calibrate_mount_yaw
 from indoorloc.evaluation import associate, nees
 from indoorloc.experiments.consistent_filter import MatchedConfig, matched_log
 from indoorloc.fusion import localize, make
@@ -23,7 +24,6 @@ from indoorloc.fusion.ekf import (
     FilterpyEKF,
     GyroScaleParams,
     beacon_model,
-    calibrate_mount_yaw,
     landmark_model,
     unicycle_step,
 )

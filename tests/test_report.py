@@ -16,9 +16,9 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
+from indoorloc.calibration.commands import apply_command_calibration, calibrate_commands
 from indoorloc.evaluation import associate, evaluate
 from indoorloc.fusion import localize, make
-from indoorloc.fusion.ekf import apply_command_calibration, calibrate_commands
 from indoorloc.fusion.marker_map import marker_table
 from indoorloc.fusion.smoother import smooth
 from indoorloc.geometry import compose, inverse, wrap_angle

@@ -4,8 +4,9 @@ What the "Real robots" chapter and ``indoorloc report`` share:
 
 * :func:`applicable_methods`: the registered methods a log's streams can feed;
 * :func:`prepare`: the calibration steps a log calls for, estimated from the log itself
-  (commanded velocities: delay and scales by :func:`~indoorloc.fusion.ekf.calibrate_commands`;
-  a fix sensor whose mount the log does not state: the mount and clock offset by
+  (commanded velocities: delay and scales by
+  :func:`~indoorloc.calibration.commands.calibrate_commands`; a fix sensor whose mount
+  the log does not state: the mount and clock offset by
   :func:`~indoorloc.calibration.mount.calibrate_mount`);
 * :func:`scored_mask`: which reference rows to score, leaving out the spans around the
   jumps an importer flagged (``ground_truth.csv`` column ``jump``: a SLAM reference that
@@ -38,6 +39,7 @@ import pandas as pd
 from scipy.stats import median_abs_deviation
 
 from . import fusion
+from .calibration.commands import apply_command_calibration, calibrate_commands
 from .calibration.mount import (
     MARKER_COLUMNS,
     MountCalibration,
@@ -47,7 +49,7 @@ from .calibration.mount import (
     sensor_track,
 )
 from .evaluation import Association, associate, evaluate, nees, rpe
-from .fusion.ekf import apply_command_calibration, calibrate_commands, sensor_mount
+from .fusion.ekf import sensor_mount
 from .fusion.marker_map import marker_map, point_landmarks, point_noise
 from .fusion.smoother import smooth
 from .geometry import wrap_angle
@@ -127,7 +129,7 @@ def prepare(log: Log, mount: MountCalibration | str | None = "auto") -> tuple[Lo
 
     Commanded velocities (``[source] odometry_is_commands``) lead and overstate the motion:
     when the log has landmark sightings the delay and scales are estimated from them
-    (:func:`~indoorloc.fusion.ekf.calibrate_commands`) and applied to the commands.
+    (:func:`~indoorloc.calibration.commands.calibrate_commands`) and applied to the commands.
 
     A beacon whose mount the log does not state (``[source] beacon_mount_stated =
     false``) and whose fixes carry the marker in the sensor's frame gets its mount from

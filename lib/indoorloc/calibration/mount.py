@@ -20,9 +20,11 @@ sightings of one marker), nor any reference pose. The odometry's speed and yaw-r
 scales are fitted alongside as nuisance parameters: a yaw-rate scale error turns a
 marker 2 m ahead sideways as a lever arm does, and only the spread of ranges separates
 them. A delay between the fixes' and the odometry's clocks is found by trying a grid of
-delays (as :func:`~indoorloc.fusion.ekf.calibrate_commands` does for commands).
+delays (as :func:`~indoorloc.calibration.commands.calibrate_commands` does for commands).
 
 - :func:`calibrate_mount`: the fit, :class:`MountCalibration` its result;
+- :func:`calibrate_mount_yaw`: a Northstar beacon's mounting yaw alone, from fixes that
+  carry the sensor's heading in the room frame (no marker in the sensor's frame);
 - :func:`apply_mount`: a log with the mount in its ``meta.toml``, as
   :class:`~indoorloc.fusion.ekf.EKF` and its subclasses read it (and, optionally, its
   fixes on the odometry's clock);
@@ -33,19 +35,22 @@ delays (as :func:`~indoorloc.fusion.ekf.calibrate_commands` does for commands).
 from __future__ import annotations
 
 import copy
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 
 import numpy as np
 import pandas as pd
 from scipy.optimize import least_squares
 
-from ..geometry import compose, relative
+from ..fusion.base import localize
+from ..fusion.ekf import EKF, SENSOR_NAMES, EKFParams
+from ..geometry import angle_diff, compose, relative
 from ..logs import Log
 
 __all__ = [
     "MountCalibration",
     "apply_mount",
     "calibrate_mount",
+    "calibrate_mount_yaw",
     "odometry_track",
     "sensor_track",
     "sighting_pairs",
@@ -233,6 +238,47 @@ def calibrate_mount(
         pairs=len(i),
         residual_m=sigma * float(np.median(np.sqrt(r[i] ** 2 + r[j] ** 2))),
     )
+
+
+def calibrate_mount_yaw(log, max_range_m: float | None = None, params: EKFParams | None = None):
+    """Estimate the beacon's mounting yaw from a log (a calibration step, not a filter state).
+
+    Runs :class:`~indoorloc.fusion.ekf.EKF` with the beacon's position only (its heading
+    ignored) and with a zero mounting yaw, so that the robot's heading comes from wheels,
+    gyro and the track of fixes; the mounting yaw is then the circular mean of (beacon
+    heading - filter heading) over fixes within ``max_range_m`` of the projector (default:
+    the knee of :class:`~indoorloc.fusion.ekf.BeaconNoise`, where Northstar's heading is
+    reliable and unflipped).
+
+    Returns
+    -------
+    yaw_rad : float
+        Mounting yaw, to write to ``[sensors.northstar.mount] theta_rad``.
+    std_rad : float
+        A conservative uncertainty: the filter's mean heading std over the fixes used
+        (its heading errors are correlated in time, so averaging them gains less than
+        sqrt(n); on matched logs the true error is a quarter of this).
+    """
+    params = params or EKFParams()
+    meta = dict(log.meta)
+    sensors = {k: dict(v) for k, v in meta.get("sensors", {}).items()}
+    for name in SENSOR_NAMES["beacon"]:
+        if "mount" in sensors.get(name, {}):
+            sensors[name]["mount"] = {**sensors[name]["mount"], "theta_rad": 0.0}
+    meta["sensors"] = sensors
+    est = EKF(log.robot, meta, replace(params, use_beacon_heading=False))
+    track = localize(log, est)
+    fixes = log.beacon
+    reach = params.beacon.knee_m if max_range_m is None else max_range_m
+    o = params.beacon.origin_xy_m
+    near = np.hypot(fixes["x"] - o[0], fixes["y"] - o[1]).to_numpy() <= reach
+    t = fixes["t"].to_numpy()[near]
+    th = np.interp(t, track["t"], np.unwrap(track["theta"]))
+    d = angle_diff(fixes["theta"].to_numpy()[near], th)
+    if len(d) == 0:
+        raise ValueError(f"no beacon fix within {reach} m of the projector to calibrate from")
+    sd = np.sqrt(np.interp(t, track["t"], track["cov_tt"]).mean())
+    return float(np.angle(np.mean(np.exp(1j * d)))), float(sd)
 
 
 def apply_mount(log: Log, cal: MountCalibration, align_clock: bool = False) -> Log:

@@ -65,7 +65,7 @@ from filterpy.kalman import ExtendedKalmanFilter
 from scipy.stats import chi2
 
 from ..estimators.odometry import wheel_velocities
-from ..geometry import angle_diff, wrap_angle
+from ..geometry import wrap_angle
 from .base import Estimator, register_method
 
 __all__ = [
@@ -75,17 +75,13 @@ __all__ = [
     "BeaconErrorParams",
     "BeaconNoise",
     "ColouredBeaconEKF",
-    "CommandCalibration",
     "EKFParams",
     "FilterpyEKF",
     "GyroScaleParams",
     "OdometryScaleParams",
     "ScaleEKF",
     "ThinnedColouredEKF",
-    "apply_command_calibration",
     "beacon_model",
-    "calibrate_commands",
-    "calibrate_mount_yaw",
     "landmark_model",
     "process_noise",
     "sensor_mount",
@@ -1081,143 +1077,6 @@ def sensor_xy(x, mount) -> tuple[float, float]:
     """Room position of a sensor mounted at ``mount`` on a robot at state ``x``."""
     c, s = math.cos(x[2]), math.sin(x[2])
     return x[0] + c * mount[0] - s * mount[1], x[1] + s * mount[0] + c * mount[1]
-
-
-def calibrate_mount_yaw(log, max_range_m: float | None = None, params: EKFParams | None = None):
-    """Estimate the beacon's mounting yaw from a log (a calibration step, not a filter state).
-
-    Runs :class:`EKF` with the beacon's position only (its heading ignored) and with a
-    zero mounting yaw, so that the robot's heading comes from wheels, gyro and the track
-    of fixes; the mounting yaw is then the circular mean of (beacon heading - filter
-    heading) over fixes within ``max_range_m`` of the projector (default: the knee of
-    :class:`BeaconNoise`, where Northstar's heading is reliable and unflipped).
-
-    Returns
-    -------
-    yaw_rad : float
-        Mounting yaw, to write to ``[sensors.northstar.mount] theta_rad``.
-    std_rad : float
-        A conservative uncertainty: the filter's mean heading std over the fixes used
-        (its heading errors are correlated in time, so averaging them gains less than
-        sqrt(n); on matched logs the true error is a quarter of this).
-    """
-    from .base import localize
-
-    params = params or EKFParams()
-    meta = dict(log.meta)
-    sensors = {k: dict(v) for k, v in meta.get("sensors", {}).items()}
-    for name in SENSOR_NAMES["beacon"]:
-        if "mount" in sensors.get(name, {}):
-            sensors[name]["mount"] = {**sensors[name]["mount"], "theta_rad": 0.0}
-    meta["sensors"] = sensors
-    est = EKF(log.robot, meta, replace(params, use_beacon_heading=False))
-    track = localize(log, est)
-    fixes = log.beacon
-    reach = params.beacon.knee_m if max_range_m is None else max_range_m
-    o = params.beacon.origin_xy_m
-    near = np.hypot(fixes["x"] - o[0], fixes["y"] - o[1]).to_numpy() <= reach
-    t = fixes["t"].to_numpy()[near]
-    th = np.interp(t, track["t"], np.unwrap(track["theta"]))
-    d = angle_diff(fixes["theta"].to_numpy()[near], th)
-    if len(d) == 0:
-        raise ValueError(f"no beacon fix within {reach} m of the projector to calibrate from")
-    sd = np.sqrt(np.interp(t, track["t"], track["cov_tt"]).mean())
-    return float(np.angle(np.mean(np.exp(1j * d)))), float(sd)
-
-
-@dataclass(frozen=True)
-class CommandCalibration:
-    """Delay and scale of commanded velocities, estimated from a log.
-
-    The result of :func:`calibrate_commands`; :func:`apply_command_calibration` applies it.
-    """
-
-    delay_s: float
-    """How long the motion lags the command stamped with it."""
-    v_scale: float
-    """True speed / commanded speed."""
-    omega_scale: float
-    """True yaw rate / commanded yaw rate."""
-    pairs: int
-    """Pairs of consecutive sightings of one landmark the fit used."""
-
-
-def _robust_lstsq(A: np.ndarray, y: np.ndarray, rounds: int = 4):
-    """Least squares, refitted without rows beyond 3 robust sigmas (MAD): the sightings
-    have heavy tails (a misread barcode, a partly hidden cylinder)."""
-    keep = np.ones(len(y), dtype=bool)
-    for _ in range(rounds):
-        k, *_ = np.linalg.lstsq(A[keep], y[keep], rcond=None)
-        res = y - A @ k
-        sigma = 1.4826 * float(np.median(np.abs(res[keep])))
-        keep = np.abs(res) <= 3.0 * sigma
-    return k, float(np.sum(np.minimum((res / sigma) ** 2, 9.0)))
-
-
-def calibrate_commands(
-    log,
-    max_gap_s: float = 1.0,
-    delays_s: np.ndarray | None = None,
-) -> CommandCalibration:
-    """Estimate the command delay and scales of a log from its landmark sightings alone.
-
-    A calibration step (no reference pose is used): between two sightings of one
-    landmark ``dt <= max_gap_s`` apart, a static landmark at range r and bearing b moves
-    in the robot's frame by the robot's own motion,
-
-        dr = -k_v cos(b) dV,        db = -k_w dW + k_v sin(b) / r dV,
-
-    with dV, dW the commanded travel and turn integrated (zero-order hold) over the
-    interval shifted by the delay. For each candidate delay the scales follow by robust
-    linear least squares (range equation for ``k_v``, then the bearing equation for
-    ``k_w``); the delay with the least clipped bearing residual wins.
-
-    Returns
-    -------
-    CommandCalibration
-    """
-    odo, obs = log.odometry, log.landmark_obs
-    if odo is None or obs is None or not len(obs):
-        raise ValueError("calibrate_commands needs odometry.csv and landmark_obs.csv")
-    to = odo["t"].to_numpy(dtype=float)
-    step = np.diff(to)
-    cum_v = np.concatenate([[0.0], np.cumsum(odo["v"].to_numpy()[:-1] * step)])
-    cum_w = np.concatenate([[0.0], np.cumsum(odo["omega"].to_numpy()[:-1] * step)])
-    o = obs.sort_values(["landmark_id", "t"], kind="stable")
-    t, r = o["t"].to_numpy(dtype=float), o["range"].to_numpy(dtype=float)
-    b, lid = o["bearing"].to_numpy(dtype=float), o["landmark_id"].to_numpy()
-    gap = np.diff(t)
-    i = np.flatnonzero((lid[1:] == lid[:-1]) & (gap > 0) & (gap <= max_gap_s))
-    if len(i) < 20:
-        raise ValueError(f"only {len(i)} pairs of sightings within {max_gap_s} s: too few")
-    j = i + 1
-    d_r, d_b = r[j] - r[i], wrap_angle(b[j] - b[i])
-    b_m, r_m = 0.5 * (b[i] + b[j]), 0.5 * (r[i] + r[j])
-    best = None
-    for delay in np.arange(0.0, 0.5, 0.01) if delays_s is None else delays_s:
-        dV = np.interp(t[j] - delay, to, cum_v) - np.interp(t[i] - delay, to, cum_v)
-        dW = np.interp(t[j] - delay, to, cum_w) - np.interp(t[i] - delay, to, cum_w)
-        (kv,), _ = _robust_lstsq((-dV * np.cos(b_m) / r_m)[:, None], d_r / r_m)
-        (kw,), score = _robust_lstsq(-dW[:, None], d_b - kv * dV * np.sin(b_m) / r_m)
-        if best is None or score < best[0]:
-            best = (score, float(delay), float(kv), float(kw))
-    _, delay, kv, kw = best
-    return CommandCalibration(delay, kv, kw, len(i))
-
-
-def apply_command_calibration(log, cal: CommandCalibration):
-    """A copy of ``log`` with its commands delayed and scaled (recorded in its meta)."""
-    from ..logs import Log
-
-    odo = log.odometry.copy()
-    odo["t"] = odo["t"] + cal.delay_s
-    odo["v"] = odo["v"] * cal.v_scale
-    odo["omega"] = odo["omega"] * cal.omega_scale
-    meta = dict(log.meta)
-    meta["command_calibration"] = {
-        k: getattr(cal, k) for k in ("delay_s", "v_scale", "omega_scale", "pairs")
-    }
-    return Log(meta, {**log.streams, "odometry": odo})
 
 
 @dataclass(frozen=True)
