@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-from ..teaching import check_file, exercise_names, get_exercise
-
 
 def add_command(sub) -> None:
     p = sub.add_parser("check", help="check an exercise solution", description=__doc__)
@@ -15,6 +13,8 @@ def add_command(sub) -> None:
 
 
 def handle(args) -> int:
+    from ..teaching import check_file, exercise_names, get_exercise
+
     if args.list or not (args.exercise and args.file):
         for name in exercise_names():
             ex = get_exercise(name)

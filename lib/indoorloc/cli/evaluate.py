@@ -10,11 +10,6 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-import pandas as pd
-
-from ..evaluation import evaluate, json_safe
-from ..logs import read_log
-
 
 def add_command(sub) -> None:
     p = sub.add_parser(
@@ -27,6 +22,11 @@ def add_command(sub) -> None:
 
 
 def handle(args) -> int:
+    import pandas as pd
+
+    from ..evaluation import evaluate, json_safe
+    from ..logs import read_log
+
     log = read_log(args.log)
     if log.ground_truth is None:
         raise ValueError(f"{args.log}: no ground_truth.csv to evaluate against")

@@ -9,8 +9,7 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-from ..logs.importers import FORMATS, run_importer
-from ..logs.io import read_log, write_log
+from ..logs.importers import FORMATS  # light: pandas is imported by run_importer
 from ..logs.schema import STREAMS
 
 
@@ -70,6 +69,9 @@ def _options(args) -> dict:
 
 
 def handle(args) -> int:
+    from ..logs.importers import run_importer
+    from ..logs.io import read_log, write_log
+
     out = Path(args.out)
     existing = [out / s.file for s in STREAMS.values() if (out / s.file).exists()]
     has_log = (out / "meta.toml").exists() or bool(existing)

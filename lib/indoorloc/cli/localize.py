@@ -10,9 +10,6 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-from .. import fusion
-from ..logs import read_log
-
 
 def add_command(sub) -> None:
     p = sub.add_parser("localize", help="run a localization method over a log", description=__doc__)
@@ -24,6 +21,9 @@ def add_command(sub) -> None:
 
 
 def handle(args) -> int:
+    from .. import fusion  # imports filterpy and scipy: only when a command localizes
+    from ..logs import read_log
+
     if args.list:
         for name in fusion.method_names():
             print(f"{name:24s} {fusion.base.method_summary(name)}")

@@ -9,8 +9,6 @@ from __future__ import annotations
 
 import sys
 
-from ..report import write_report
-
 
 def add_command(sub) -> None:
     p = sub.add_parser("report", help="write an HTML report on a log", description=__doc__)
@@ -20,6 +18,8 @@ def add_command(sub) -> None:
 
 
 def handle(args) -> int:
+    from ..report import write_report
+
     out = write_report(args.log, args.out)
     print(f"{args.log}: report -> {out}", file=sys.stderr)
     return 0

@@ -7,9 +7,7 @@ from __future__ import annotations
 
 import sys
 
-from ..logs import write_log
 from ..simulation import ENGINES
-from ..simulation.scenarios import SCENARIOS, run_scenario
 
 
 def add_command(sub) -> None:
@@ -23,6 +21,9 @@ def add_command(sub) -> None:
 
 
 def handle(args) -> int:
+    from ..logs import write_log
+    from ..simulation.scenarios import SCENARIOS, run_scenario
+
     if args.list:
         for name, sc in SCENARIOS.items():
             print(f"{name:12s} {sc.description}")

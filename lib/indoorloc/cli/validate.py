@@ -4,8 +4,6 @@ from __future__ import annotations
 
 import sys
 
-from ..logs.io import check_log
-
 
 def add_command(sub) -> None:
     p = sub.add_parser("validate", help="check a log directory", description=__doc__)
@@ -14,6 +12,8 @@ def add_command(sub) -> None:
 
 
 def handle(args) -> int:
+    from ..logs.io import check_log
+
     log, problems = check_log(args.log)
     for problem in problems:
         print(f"{args.log.rstrip('/')}/{problem}", file=sys.stderr)

@@ -20,10 +20,11 @@ thesis's runs.
 
 from __future__ import annotations
 
-from .engine import LabSimulator
-from .kinematic import KinematicLab
-from .sensors_rig import Mount, RigConfig, SensorModels
-from .world import LabWorld, thesis_lab, umbmark_hall
+import importlib
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from .engine import LabSimulator
 
 __all__ = [
     "ENGINES",
@@ -40,10 +41,31 @@ __all__ = [
 
 ENGINES = ("pybullet", "kinematic")
 
+_LAZY = {
+    "LabSimulator": "engine",
+    "KinematicLab": "kinematic",
+    "Mount": "sensors_rig",
+    "RigConfig": "sensors_rig",
+    "SensorModels": "sensors_rig",
+    "LabWorld": "world",
+    "thesis_lab": "world",
+    "umbmark_hall": "world",
+}
+"""Names loaded from their modules on first use (PEP 562), so that ``indoorloc --help``
+can list :data:`ENGINES` without importing the simulator (numpy, pandas)."""
+
+
+def __getattr__(name: str):
+    if name in _LAZY:
+        return getattr(importlib.import_module(f".{_LAZY[name]}", __name__), name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
 
 def make_simulator(engine: str = "kinematic", **kwargs) -> LabSimulator:
     """A simulator by engine name; keyword arguments as for :class:`LabSimulator`."""
     if engine == "kinematic":
+        from .kinematic import KinematicLab
+
         return KinematicLab(**kwargs)
     if engine == "pybullet":
         from .pybullet_lab import PyBulletLab  # imports pybullet only when asked for

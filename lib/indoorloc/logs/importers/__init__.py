@@ -11,10 +11,13 @@ from __future__ import annotations
 import hashlib
 import importlib
 from pathlib import Path
+from typing import TYPE_CHECKING
 
-import pandas as pd
+if TYPE_CHECKING:  # pandas is imported where a table is read: `indoorloc --help` lists
+    # FORMATS without it
+    import pandas as pd
 
-from ..io import Log
+    from ..io import Log
 
 __all__ = ["FORMATS", "file_sha256", "need", "read_table", "run_importer", "source_meta"]
 
@@ -66,6 +69,8 @@ def need(path: Path) -> Path:
 
 def read_table(path: Path, **options) -> pd.DataFrame:
     """``pandas.read_csv`` whose errors (bad quoting, encoding, no columns) name the file."""
+    import pandas as pd
+
     need(path)
     try:
         return pd.read_csv(path, **options)
