@@ -26,7 +26,7 @@ import numpy as np
 import pandas as pd
 
 from ..calibration.epsilon import epsilon_least_squares
-from ..calibration.gyro import bias_from_stationary, stationary_mask
+from ..calibration.from_log import gyro_bias_at_rest
 from ..evaluation import error_pct_at_stops, evaluate, json_safe
 from ..fusion import localize
 from ..fusion.odometry import Calibration
@@ -85,11 +85,6 @@ PROTRACTOR_STD_RAD = math.radians(1.0)
 """Reading error of a plastic protractor."""
 
 
-STILL_SPEED_M_S = 0.002
-"""Wheel speed below which the robot counts as standing still: far below any driven
-speed, above the encoder jitter of a parked robot in the physics engine."""
-
-
 def thesis_calibration(log: Log, seed: int = 0) -> Calibration:
     """epsilon from ten protractor turns of the same true robot; gyro bias from the log."""
     from ..calibration.procedures import protractor_turns
@@ -124,21 +119,7 @@ def full_calibration(log: Log, seed: int = 0) -> Calibration:
 
 def gyro_bias_calibration(log: Log) -> Calibration:
     """The gyro's mean while the wheels stand still (thesis Sec. 4.3), as a calibration."""
-    w = log.wheels
-    dt = np.diff(w["t"].to_numpy(dtype=float))
-    wheel_speed = [
-        np.abs(np.diff(w[c].to_numpy(dtype=float))) * m / dt
-        for c, m in (
-            ("ticks_left", log.robot.metres_per_tick_left),
-            ("ticks_right", log.robot.metres_per_tick_right),
-        )
-    ]
-    moving = np.concatenate([[True], np.maximum(*wheel_speed) > STILL_SPEED_M_S])
-    g = log.gyro
-    still = stationary_mask(g["t"], w["t"], moving)
-    if still.sum() < 2:
-        raise ValueError("the log has no stationary stretch to measure the gyro bias on")
-    est = bias_from_stationary(g["t"][still], g["omega_z"][still])
+    est, _, _ = gyro_bias_at_rest(log)
     return Calibration(gyro_bias_rad_s=est.bias_rad_s)
 
 
