@@ -524,5 +524,9 @@ def _mount(log: Log, src: dict, out: LogCalibration) -> None:
         if out.mount_stated:
             how += f" (stated {sensor_mount(log.meta, 'beacon')[2]:g}: kept)"
         out.estimates["beacon_mount_theta_rad"] = Estimate(yaw, sd, "rad", how)
+        out.notes.append(
+            "beacon clock offset: fixes in the room frame are compared at stops, where a "
+            "delay does not show (a marker in the sensor's frame would give it)"
+        )
     else:
         out.notes.append("beacon mount: fixes carry neither a heading nor a marker position")
