@@ -225,8 +225,11 @@ def still_stops(log: Log, margin_s: float = 0.5) -> Stops:
 
 
 def gyro_bias_at_rest(log: Log, stops: Stops | None = None):
-    """The gyro's mean over every still sample (thesis Sec. 4.3): a
-    :class:`~.gyro.BiasEstimate`, plus the standard deviation of the per-stop means."""
+    """The gyro's mean over every still sample (thesis Sec. 4.3).
+
+    Returns the :class:`~.gyro.BiasEstimate`, the standard deviation of the per-stop
+    means (NaN with fewer than three stops) and the number of stops.
+    """
     stops = stops or still_stops(log)
     g = log.gyro
     if stops.still.sum() < 2:
