@@ -8,8 +8,6 @@ from __future__ import annotations
 
 import sys
 
-from ..logs.io import check_log
-
 
 def add_command(sub) -> None:
     p = sub.add_parser("validate", help="check a log directory", description=__doc__)
@@ -18,6 +16,8 @@ def add_command(sub) -> None:
 
 
 def handle(args) -> int:
+    from ..logs.io import check_log
+
     log, problems = check_log(args.log)
     for problem in problems:
         print(f"{args.log.rstrip('/')}/{problem}", file=sys.stderr)
