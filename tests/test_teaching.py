@@ -126,3 +126,16 @@ def test_known_mistakes_are_named(tmp_path, name, edit, phrase):
         result = check_file(name, path, seed=5)
     assert not result.passed
     assert phrase in result.report()
+
+
+def test_checks_run_without_the_reference_solutions(monkeypatch, tmp_path):
+    """A pip-installed package has no solutions/: the checks still run, the path says why."""
+    from indoorloc.teaching import checks
+
+    ex = get_exercise("odometry-ticks")
+    student = tmp_path / "mine.py"
+    student.write_text(ex.solution_path.read_text())
+    monkeypatch.setattr(checks, "REPO", tmp_path)
+    with pytest.raises(FileNotFoundError, match=r"solutions/ folder, not in the installed"):
+        ex.solution_path  # noqa: B018
+    assert check_file("odometry-ticks", student, seed=0).passed

@@ -13,6 +13,8 @@ import numpy as np
 __all__ = ["CheckResult", "Exercise", "check_file", "exercise", "exercise_names", "get_exercise"]
 
 REPO = Path(__file__).resolve().parents[3]
+"""The repository checkout: the stubs and the reference solutions live there, not in the
+installed package, so that a wheel handed to students carries no answers."""
 
 
 @dataclass
@@ -49,7 +51,14 @@ class Exercise:
 
     @property
     def solution_path(self) -> Path:
-        return Path(__file__).parent / "solutions" / f"{self.name.replace('-', '_')}.py"
+        """The reference solution, ``solutions/<name>.py`` in the repository checkout."""
+        path = REPO / "solutions" / f"{self.name.replace('-', '_')}.py"
+        if not path.is_file():
+            raise FileNotFoundError(
+                f"{path}: no reference solution for {self.name!r} (the reference solutions"
+                " are in the repository's solutions/ folder, not in the installed package)"
+            )
+        return path
 
 
 _EXERCISES: dict[str, Exercise] = {}

@@ -1,1 +1,0 @@
-"""Reference solutions of the implementation exercises (kept apart from the stubs)."""
