@@ -1,7 +1,8 @@
 # Two commands do all the set-up on a fresh machine:
 #   make book   - build the Jupyter Book into _build/html (offline after first set-up)
 #   make test   - lint, the whole test suite, and the browser check of the built book
-# Both create .venv from environment.txt when it is missing.
+# Both create .venv from environment.txt when it is missing. For a course,
+#   make book-student - the same book without the exercises' solutions, in _build/student/html
 
 PYTHON ?= python3
 VENV := .venv
@@ -11,7 +12,7 @@ MATHJAX := .cache/npm/node_modules/mathjax
 NOTEBOOKS := $(wildcard notebooks/*.md)
 BOOK_SOURCES := $(NOTEBOOKS) $(wildcard book/*) $(shell find lib -name '*.py' 2>/dev/null)
 
-.PHONY: venv book test lint notebooks bench clean chromium
+.PHONY: venv book book-student test lint notebooks bench clean chromium
 
 venv: $(STAMP)
 
@@ -34,6 +35,20 @@ _build/html/index.html: $(STAMP) $(MATHJAX)/package.json $(BOOK_SOURCES)
 	test -f $@
 
 book: _build/html/index.html
+
+# The student edition: book/_config.yml with sphinx-exercise's hide_solutions switched on,
+# written beside the output so the two editions share every other setting.
+STUDENT := _build/student
+$(STUDENT)/html/index.html: $(STAMP) $(MATHJAX)/package.json $(BOOK_SOURCES)
+	rm -rf $(STUDENT)
+	$(BIN)/python -m indoorloc.teaching.student_book book/_config.yml $(STUDENT)/_config.yml
+	$(BIN)/jupyter-book build . --config $(STUDENT)/_config.yml --toc book/_toc.yml \
+		--path-output $(STUDENT) -W -n --keep-going
+	mv $(STUDENT)/_build/html $(STUDENT)/html
+	rm -rf $(STUDENT)/_build $(STUDENT)/html/_sources  # the theme still copies notebooks there
+	test -f $@
+
+book-student: $(STUDENT)/html/index.html
 
 lint: $(STAMP)
 	$(BIN)/ruff check .
