@@ -67,7 +67,7 @@ def test_errors_are_messages_not_tracebacks(logdir, tmp_path, capsys):
     assert main(["localize", str(logdir), "--method", "nope", "--out", str(out)]) == 2
     assert "no method 'nope'" in capsys.readouterr().err
     assert main(["localize", str(logdir)]) == 2
-    assert "missing --method, --out" in capsys.readouterr().err
+    assert "missing --out" in capsys.readouterr().err
     bad = tmp_path / "bad.csv"
     bad.write_text("t,x,y\n0,0,0\n")
     assert main(["evaluate", str(logdir), "--estimate", str(bad)]) == 2

@@ -8,8 +8,9 @@ The same can be done on other groups' logs wherever their wheels stand still:
 - robot_localization test bags (Moore & Stouch 2014; ``rl-test1``: Clearpath Husky,
   ``rl-test2``: Jackal): wheel odometry and IMU.
 
-Still means no encoder count (or an odometry speed under :data:`STILL_SPEED_M_S` and
-yaw rate under :data:`STILL_YAW_RATE_RAD_S`) within :data:`MARGIN_S` of a gyro sample.
+Still means no encoder count (or wheel speeds under :data:`STILL_SPEED_M_S`, or an
+odometry speed under it and yaw rate under :data:`STILL_YAW_RATE_RAD_S`) within
+:data:`MARGIN_S` of a gyro sample.
 The files are read from ``$INDOORLOC_DATA_DIR`` or the project's sibling
 ``../shared/datasets`` through the project's importers; without either,
 :func:`data_dir` is None and callers skip this part (the book builds offline).
@@ -83,6 +84,12 @@ def _moving(log: Log) -> tuple[np.ndarray, np.ndarray]:
         moving[1:] |= d > 0
         moving[:-1] |= d > 0
         return t, moving
+    if log.wheels is not None and "v_left" in log.wheels:
+        w = log.wheels
+        moving = (np.abs(w["v_left"].to_numpy()) > STILL_SPEED_M_S) | (
+            np.abs(w["v_right"].to_numpy()) > STILL_SPEED_M_S
+        )
+        return w["t"].to_numpy(dtype=float), moving
     if log.odometry is not None:
         o = log.odometry
         moving = (np.abs(o["v"].to_numpy()) > STILL_SPEED_M_S) | (

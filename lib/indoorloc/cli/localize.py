@@ -1,8 +1,16 @@
-"""``indoorloc localize LOGDIR --method NAME --out est.csv``: run one method over a log.
+"""``indoorloc localize LOGDIR --out est.csv [--method NAME] [--param KEY=VALUE ...]``.
+
+Without ``--method`` the recommended estimator runs (``indoorloc.fusion.DEFAULT_METHOD``):
+the EKF with the state blocks the log's streams support, calibrated from the log where
+its ``[calibration]`` is silent, its health watched by the NIS of every stream.
 
 The estimate is written with one row per instant at which a message was used: t, x, y,
 theta and the pose covariance (``cov_xx`` ... ``cov_tt``; empty where a method keeps
-none). ``--list`` prints the methods.
+none); the recommended estimator adds ``health`` (``ok``, ``inflated``: its covariance
+was inflated because the innovations outgrew it; ``reset``: the pose restarted from a
+fix). ``--param KEY=VALUE`` (repeatable) overrides a field of the method's settings
+(``--param fix_var_factor=8``, ``--param health.window_n=40``). ``--list`` prints the
+methods.
 """
 
 from __future__ import annotations
@@ -17,30 +25,75 @@ from ..logs import read_log
 def add_command(sub) -> None:
     p = sub.add_parser("localize", help="run a localization method over a log", description=__doc__)
     p.add_argument("log", nargs="?", help="log directory")
-    p.add_argument("--method", help="method name (see --list)")
+    p.add_argument("--method", help=f"method name (see --list; default {fusion.DEFAULT_METHOD})")
     p.add_argument("--out", help="estimate CSV to write")
+    p.add_argument(
+        "--param",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="override one of the method's settings (repeatable)",
+    )
     p.add_argument("--list", action="store_true", help="list the methods")
     p.set_defaults(handler=handle)
+
+
+def _check_streams(method: str, log) -> None:
+    from ..report import MOTION, NEEDS
+
+    if not any(s in log.streams for s in MOTION):
+        raise ValueError(f"{method} needs a motion stream (wheels or odometry); the log has none")
+    missing = [s for s in NEEDS.get(method, ()) if s not in log.streams]
+    if missing:
+        raise ValueError(f"{method} needs the {missing[0]} stream; the log has none")
 
 
 def handle(args) -> int:
     if args.list:
         for name in fusion.method_names():
-            print(f"{name:24s} {fusion.base.method_summary(name)}")
+            mark = " (default)" if name == fusion.DEFAULT_METHOD else ""
+            print(f"{name:24s} {fusion.base.method_summary(name)}{mark}")
         return 0
-    given = (("LOGDIR", args.log), ("--method", args.method), ("--out", args.out))
+    given = (("LOGDIR", args.log), ("--out", args.out))
     missing = [flag for flag, value in given if not value]
     if missing:
         raise ValueError(f"missing {', '.join(missing)} (or use --list)")
+    method = args.method or fusion.DEFAULT_METHOD
     log = read_log(args.log)
-    est = fusion.make(args.method, log)
+    _check_streams(method, log)
+    est = fusion.make(method, log)
+    if args.param:
+        from ..fusion.params import override
+
+        est = fusion.make(method, log, params=override(getattr(est, "params", None), args.param))
     frame = fusion.localize(log, est)
     out = Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)
     frame.to_csv(out, index=False, float_format="%.15g")
     print(
-        f"{args.method}: {len(frame)} rows -> {out} "
+        f"{method}: {len(frame)} rows -> {out} "
         f"(late messages skipped: {len(est.late)}, non-finite rejected: {len(est.rejected)})",
         file=sys.stderr,
     )
+    if hasattr(est, "describe"):
+        print(health_summary(est.describe()), file=sys.stderr)
     return 0
+
+
+def health_summary(info: dict) -> str:
+    """Lines for the user: what the recommended estimator chose and how its health went."""
+    blocks = ", ".join(info["blocks"]) or "none"
+    lines = [f"  filter: {info['variant']} (state blocks: {blocks})"]
+    for step, found in info["calibration"].items():
+        vals = ", ".join(
+            f"{k}={v:.4g}" if isinstance(v, float) else f"{k}={v}" for k, v in found.items()
+        )
+        lines.append(f"  calibrated from the log: {step}: {vals}")
+    if not info["health"]:
+        lines.append("  health: no divergence detected (windowed NIS within its bound)")
+    for stream, acts in info["health"].items():
+        what = ", ".join(f"{n} {a}" for a, n in acts.items())
+        lines.append(f"  health: {stream}: {what}")
+    for a, b in info["divergence_spans_s"]:
+        lines.append(f"  divergence at t = {a:.1f}-{b:.1f} s (rows marked in the health column)")
+    return "\n".join(lines)

@@ -23,8 +23,10 @@ from ..robot import PIONEER_3DX
 from . import register
 
 __all__ = [
+    "HELD_OUT_WORLD",
     "STOPS",
     "MatchedConfig",
+    "held_out_log",
     "kidnap_study",
     "lab_comparison",
     "matched_log",
@@ -228,6 +230,58 @@ def _landmark_obs(rng, c: MatchedConfig, p: EKFParams, t, truth, lms) -> pd.Data
 # --- experiments ---------------------------------------------------------------------
 STOPS = MatchedConfig(duration_s=60.0, stop_every_s=10.0, stop_s=3.0)
 """The standard matched run: a minute of wandering with a 3 s stop every 10 s."""
+
+
+HELD_OUT_WORLD = replace(
+    EKFParams(),
+    travel_var_m2_per_m=1.6e-3,
+    lateral_var_m2_per_m=4e-4,
+    landmark_range_std_m=0.03,
+    landmark_range_rel=0.01,
+    landmark_bearing_std_rad=math.radians(1.0),
+)
+"""The world of :func:`held_out_log`: wheels four times noisier than the EKF's default
+assumes, a laser better than its default landmark sensor."""
+
+
+def held_out_log(
+    seed: int = 0, duration_s: float = 300.0, wheel_scale: float = 1.03, mount_x_m: float = 0.25
+) -> Log:
+    """A log unlike the book's samples, for checking a default on data it was not built on.
+
+    Wheel speeds and range-bearing landmark sightings from a laser ``mount_x_m`` ahead of
+    the axle (5 Hz), no gyro, no beacon; the wheels overstate the motion by
+    ``wheel_scale`` and are noisier than the EKF's defaults (:data:`HELD_OUT_WORLD`);
+    the laser's noise is stated in ``[sensors.landmark_obs.noise]`` as a user would,
+    and nothing else is: no ``[calibration]``.
+    """
+    cfg = replace(
+        STOPS,
+        duration_s=duration_s,
+        beacon_period_s=0.0,
+        landmark_period_s=0.2,
+        landmark_mount=(mount_x_m, 0.0, 0.0),
+    )
+    log = matched_log(np.random.default_rng(seed), cfg, HELD_OUT_WORLD)
+    wheels = log.wheels.copy()
+    wheels[["v_left", "v_right"]] *= wheel_scale
+    w = HELD_OUT_WORLD
+    meta = {
+        "robot": log.meta["robot"],
+        "sensors": {
+            "landmark_obs": {
+                "mount": {"x_m": mount_x_m, "y_m": 0.0, "theta_rad": 0.0},
+                "noise": {
+                    "range_std_m": w.landmark_range_std_m,
+                    "range_rel_std": w.landmark_range_rel,
+                    "bearing_std_rad": w.landmark_bearing_std_rad,
+                },
+            }
+        },
+        "source": {"name": "indoorloc held_out_log (a laser ahead of the axle, no gyro)"},
+    }
+    streams = {k: v for k, v in log.streams.items() if k != "gyro"}
+    return Log(meta, {**streams, "wheels": wheels})
 
 
 def nees_study(n_runs: int = 30, seed: int = 0, config: MatchedConfig = STOPS) -> dict:

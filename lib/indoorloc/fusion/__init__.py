@@ -9,8 +9,9 @@ import importlib
 import pkgutil
 
 from .base import Estimator, localize, make, method_names, register_method
+from .recommended import DEFAULT_METHOD
 
-__all__ = ["Estimator", "localize", "make", "method_names", "register_method"]
+__all__ = ["DEFAULT_METHOD", "Estimator", "localize", "make", "method_names", "register_method"]
 
 for _mod in pkgutil.iter_modules(__path__):
     if _mod.name != "base":

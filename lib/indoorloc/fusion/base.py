@@ -31,6 +31,7 @@ import pandas as pd
 
 from ..logs import STREAMS, Log, Message
 from ..robot import PIONEER_3DX, DiffDriveParams
+from .health import HEALTH_CODES
 
 __all__ = [
     "COV_COLUMNS",
@@ -51,6 +52,8 @@ LATE_TOLERANCE_S = 1e-9
 """A message this much older than the last one processed counts as late."""
 
 COV_COLUMNS = ("cov_xx", "cov_xy", "cov_xt", "cov_yy", "cov_yt", "cov_tt")
+
+HEALTH_RANK = {code: i for i, code in enumerate(HEALTH_CODES)}
 
 
 class Estimator(ABC):
@@ -165,7 +168,11 @@ def make(name: str, log: Log | None = None, **kwargs) -> Estimator:
     robot = (log.robot if log is not None else None) or PIONEER_3DX
     if log is not None and log.landmarks is not None and getattr(cls, "uses_landmark_map", False):
         kwargs.setdefault("landmarks", log.landmarks)  # landmarks.csv: the map, not a stream
-    est = cls(robot=robot, meta=(log.meta if log is not None else None), **kwargs)
+    for_log = getattr(cls, "for_log", None)  # a method configured from the log's streams
+    if log is not None and for_log is not None:
+        est = for_log(log, **kwargs)
+    else:
+        est = cls(robot=robot, meta=(log.meta if log is not None else None), **kwargs)
     if log is not None:
         est.streams_available = frozenset(log.streams)
     return est
@@ -209,22 +216,32 @@ def localize(
 
     Returns one row per instant at which a message was used (the estimate after all
     messages of that instant): t, x, y, theta and the six distinct entries of the pose
-    covariance (:data:`COV_COLUMNS`).
+    covariance (:data:`COV_COLUMNS`). An estimator that watches its own health
+    (``take_health()``, :mod:`indoorloc.fusion.health`) adds a ``health`` column: the
+    worst of ``ok``, ``inflated``, ``reset`` at that instant.
     """
     est = make(method, log, **kwargs) if isinstance(method, str) else method
     t0, p0 = start_pose(log)
     est.start(t0, p0 if pose0 is None else np.asarray(pose0, dtype=float), cov0)
-    rows = []
+    take_health = getattr(est, "take_health", None)
+    rows, health = [], []
     for msg in log.messages(streams or replay_order(est)):
         if est.process(msg):
             p, c = est.pose, est.cov
             row = (msg.t_s, p[0], p[1], p[2], c[0, 0], c[0, 1], c[0, 2], c[1, 1], c[1, 2], c[2, 2])
+            code = take_health() if take_health else None
             # one row per instant: the estimate once every message of that instant is in
             if rows and rows[-1][0] == msg.t_s:
                 rows[-1] = row
+                if code is not None and HEALTH_RANK[code] > HEALTH_RANK[health[-1]]:
+                    health[-1] = code
             else:
                 rows.append(row)
-    return estimate_frame(rows)
+                health.append(code)
+    frame = estimate_frame(rows)
+    if take_health:
+        frame["health"] = health
+    return frame
 
 
 def replay_order(est: Estimator) -> tuple[str, ...] | None:

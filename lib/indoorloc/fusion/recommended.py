@@ -1,0 +1,290 @@
+"""The recommended estimator: one EKF, configured from what the log holds, watched by its NIS.
+
+``indoorloc localize LOG --out est.csv`` runs this method (:data:`DEFAULT_METHOD`) when
+no ``--method`` is given. Every choice below is made from the log's streams and its
+``meta.toml``, never from its reference or from a score, so that a log nobody has seen
+gets the same treatment as the book's:
+
+1. **Calibration from the log** where ``[calibration]`` does not state it
+   (:func:`~indoorloc.calibration.from_log.calibrate_log`): gyro bias at standstill,
+   the delay and scales of commanded velocities, an unstated fix-sensor mount. The
+   delay is met online by holding each odometry message that long.
+2. **State blocks the streams support** (:func:`choose_blocks`), on the EKF of
+   :mod:`indoorloc.fusion.ekf` (pose and gyro bias always):
+
+   ``beacon_errors`` + ``fix_thinning``
+       a beacon that gives full-pose fixes with no marker identity (Northstar): its
+       slowly varying and constant errors as states, one fix per 5 cm of wheel travel
+       (``ekf_coloured_thinned``). Successive fixes from one place share their error;
+       taking them as independent made the plain ``ekf`` hundreds of times overconfident
+       on simulated experiment 2.
+   ``odometry_scales`` + ``range_scale`` (+ ``fix_thinning`` for fiducial fixes)
+       landmark sightings against a map, or fiducial fixes: the odometry's speed and
+       turn scales and the landmark sensor's range scale as states (``ekf_scale``), with
+       every absolute reading weighed as sharing its error with the next
+       (``fix_var_factor`` 4, :data:`~indoorloc.fusion.ekf.SCALE_EKF_PARAMS`).
+       Wheels are never calibrated perfectly and commands even less; the readings
+       observe the scales, so the filter need not be told them.
+   none
+       motion and gyro only: the EKF with its bias state.
+3. **Stated noise** (``[sensors.NAME.noise]``, keys with units: landmark
+   ``range_std_m``, ``range_rel_std``, ``bearing_std_rad``; beacon ``xy_std_m``,
+   ``theta_std_rad``; gyro ``noise_density_rad_s_rthz``, ``bias_std_rad_s``) replaces
+   the filter's defaults (:func:`stated_noise`).
+4. **No silent failure** (:mod:`indoorloc.fusion.health`): each absolute stream's
+   windowed NIS is checked against its chi-square bound; a failing window inflates the
+   pose covariance (so the gate opens again on readings it had been rejecting); a run
+   of gated-out beacon fixes resets the pose to the fix. Both mark the estimate's
+   ``health`` column.
+
+Why plain ``ekf`` and ``ekf_scale`` failed on the log that motivated this (issue 16):
+``ekf`` weighed every one of many laser sightings per scan as independent (NEES 34),
+and ``ekf_scale``, once off by more than its gate, rejected every sighting for 300 s
+with no rule to bring it back (a landmark cannot reset a pose). The shared-error
+weighting and the NIS monitor address those two mechanisms, not that log.
+"""
+
+from __future__ import annotations
+
+from collections import deque
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+
+from ..logs import Log, Message
+from .base import Estimator, register_method
+from .ekf import (
+    EKF,
+    SCALE_EKF_PARAMS,
+    SENSOR_NAMES,
+    THINNED_FIX_PARAMS,
+    EKFParams,
+    ScaleEKF,
+    ThinnedColouredEKF,
+)
+from .health import HEALTH_CODES, HealthMonitor, HealthParams, inflate_pose
+
+__all__ = [
+    "BLOCKS",
+    "DEFAULT_METHOD",
+    "Recommended",
+    "RecommendedParams",
+    "choose_blocks",
+    "stated_noise",
+]
+
+DEFAULT_METHOD = "recommended"
+"""The method ``indoorloc localize`` runs without ``--method``."""
+
+BLOCKS = {
+    ("beacon_errors", "fix_thinning"): (ThinnedColouredEKF, THINNED_FIX_PARAMS),
+    ("odometry_scales", "range_scale"): (ScaleEKF, SCALE_EKF_PARAMS),
+    ("odometry_scales", "range_scale", "fix_thinning"): (
+        ScaleEKF,
+        replace(SCALE_EKF_PARAMS, min_fix_travel_m=THINNED_FIX_PARAMS.min_fix_travel_m),
+    ),
+    (): (EKF, EKFParams()),
+}
+"""State blocks -> the filter class that carries them and its settings."""
+
+FIDUCIAL_COLUMNS = ("beacon_id",)
+"""A beacon fix naming the marker it came from is a fiducial fix, not Northstar's."""
+
+
+def choose_blocks(streams: dict, has_map: bool) -> tuple[str, ...]:
+    """The state blocks for a log holding ``streams`` (name -> frame, or name -> columns).
+
+    ``has_map``: the log has ``landmarks.csv`` for its ``landmark_obs``.
+    """
+    beacon = streams.get("beacon")
+    if beacon is not None and not any(c in beacon for c in FIDUCIAL_COLUMNS):
+        return ("beacon_errors", "fix_thinning")
+    if beacon is not None:
+        return ("odometry_scales", "range_scale", "fix_thinning")
+    if "landmark_obs" in streams and has_map:
+        return ("odometry_scales", "range_scale")
+    return ()
+
+
+_NOISE_KEYS = {
+    "landmark_obs": {
+        "range_std_m": ("landmark_range_std_m", 1),
+        "range_rel_std": ("landmark_range_rel", 1),
+        "bearing_std_rad": ("landmark_bearing_std_rad", 1),
+    },
+    "gyro": {
+        "noise_density_rad_s_rthz": ("gyro_rate_var_rad2_s", 2),
+        "bias_std_rad_s": ("initial_bias_std_rad_s", 1),
+    },
+}
+"""``[sensors.NAME.noise]`` key -> (EKFParams field, power the stated std is raised to)."""
+
+
+def _sensor_noise(meta: dict, stream: str) -> dict:
+    sensors = (meta or {}).get("sensors", {})
+    for name, s in sensors.items():
+        if not isinstance(s, dict):
+            continue
+        if s.get("stream", name) == stream or name in SENSOR_NAMES.get(stream, (stream,)):
+            if isinstance(s.get("noise"), dict):
+                return s["noise"]
+    return {}
+
+
+def stated_noise(meta: dict, params: EKFParams) -> EKFParams:
+    """``params`` with the noise the log's ``[sensors.NAME.noise]`` tables state."""
+    out = {}
+    for stream, keys in _NOISE_KEYS.items():
+        noise = _sensor_noise(meta, stream)
+        for key, (name, power) in keys.items():
+            if key in noise:
+                out[name] = float(noise[key]) ** power
+    beacon = _sensor_noise(meta, "beacon")
+    b = {k: float(beacon[k]) for k in ("xy_std_m", "theta_std_rad") if k in beacon}
+    if b:
+        out["beacon"] = replace(params.beacon, **b)
+    return replace(params, **out)
+
+
+@dataclass(frozen=True)
+class RecommendedParams:
+    """Settings of :class:`Recommended` (``--param`` keys: these and the filter's)."""
+
+    filter: EKFParams | None = None
+    """The EKF's settings; None: those of the chosen blocks (:data:`BLOCKS`) with the
+    log's stated noise."""
+    health: HealthParams = field(default_factory=HealthParams)
+    self_calibrate: bool = True
+    """Calibrate from the log what its ``[calibration]`` does not state."""
+
+
+@register_method(DEFAULT_METHOD)
+class Recommended(Estimator):
+    """The EKF with the state blocks the log's streams support, self-calibrated and
+    NIS-monitored: the default of ``indoorloc localize`` (see the module docstring).
+
+    Built from a log by :func:`~indoorloc.fusion.make` (``for_log``); built without one
+    (live) it is the EKF with no extra blocks and the meta's calibration.
+    """
+
+    uses_landmark_map = True
+    stream_order = EKF.stream_order
+
+    def __init__(
+        self,
+        robot=None,
+        meta=None,
+        params: RecommendedParams | None = None,
+        landmarks=None,
+        blocks: tuple[str, ...] = (),
+        calibration: dict | None = None,
+    ):
+        super().__init__(robot, meta)
+        p = params or RecommendedParams()
+        self.blocks = tuple(blocks)
+        self.calibration_result = calibration
+        """What :func:`~indoorloc.calibration.from_log.calibrate_log` found (None: not run)."""
+        if calibration is not None:
+            from ..calibration.from_log import calibrated_meta
+
+            self.meta = calibrated_meta(self.meta, calibration)
+        cls, base = BLOCKS[self.blocks]
+        fp = p.filter or stated_noise(self.meta, base)
+        self.params = replace(p, filter=fp)
+        self.filter = cls(self.robot, self.meta, fp, landmarks)
+        self.variant = self.filter.name
+        """The registered method whose blocks this configuration is (e.g. ``ekf_scale``)."""
+        self.delay_s = float(self.meta.get("calibration", {}).get("odometry_delay_s", 0.0))
+        """Odometry messages are applied this long after their stamp (commands lead)."""
+        self.monitor = HealthMonitor(self.params.health, self.filter._gates)
+        self.late = self.filter.late
+        self.rejected = self.filter.rejected
+
+    @classmethod
+    def for_log(cls, log: Log, params: RecommendedParams | None = None, landmarks=None):
+        """The configuration for ``log``: blocks from its streams, calibration from itself."""
+        p = params or RecommendedParams()
+        cal = None
+        if p.self_calibrate:
+            from ..calibration.from_log import calibrate_log
+
+            cal = calibrate_log(log)
+        lm = log.landmarks if landmarks is None else landmarks
+        blocks = choose_blocks(log.streams, lm is not None)
+        return cls(log.robot, log.meta, p, lm, blocks, cal)
+
+    # --- lifecycle --------------------------------------------------------------------
+    def start(self, t_s: float, pose0, cov0=None) -> None:
+        self.filter.start(t_s, pose0, cov0)
+        self.t_s = float(t_s)
+        self._pending: deque[Message] = deque()
+        self._seen = 0
+        self._resets = 0
+        self._health = 0
+        self.monitor = HealthMonitor(self.params.health, self.filter._gates)
+
+    @property
+    def pose(self) -> np.ndarray:
+        return self.filter.pose
+
+    @property
+    def cov(self) -> np.ndarray:
+        return self.filter.cov
+
+    def process(self, msg: Message) -> bool:
+        """Apply ``msg``; odometry waits :attr:`delay_s` (the commands' lead) first."""
+        used = self._release(msg.t_s)
+        if self.delay_s > 0.0 and msg.stream == "odometry":
+            self._pending.append(Message(msg.t_s + self.delay_s, msg.stream, msg.data))
+            return used
+        return self._apply(msg) or used
+
+    def _release(self, t_s: float) -> bool:
+        used = False
+        while self._pending and self._pending[0].t_s <= t_s:
+            used = self._apply(self._pending.popleft()) or used
+        return used
+
+    def _apply(self, msg: Message) -> bool:
+        f = self.filter
+        used = f.process(msg)
+        self.t_s = f.t_s
+        log = f.nis_log
+        while self._seen < len(log):
+            t, stream, nis, dof, _ = log[self._seen]
+            self._seen += 1
+            if stream == "gyro":
+                continue  # the zero-rate update: a bias check, not a pose fix
+            factor = self.monitor.add(t, stream, nis, dof)
+            if factor is not None:
+                f._set_P(inflate_pose(f.P, factor))
+                self._health = max(self._health, 1)
+        if f.resets > self._resets:
+            self._resets = f.resets
+            self.monitor.reset(msg.t_s, msg.stream)
+            self._health = 2
+        return used
+
+    def take_health(self) -> str:
+        """The worst health code (:data:`HEALTH_CODES`) since the last call."""
+        code, self._health = HEALTH_CODES[self._health], 0
+        return code
+
+    # --- diagnostics --------------------------------------------------------------------
+    @property
+    def nis_log(self):
+        return self.filter.nis_log
+
+    def nis_frame(self):
+        return self.filter.nis_frame()
+
+    def describe(self) -> dict:
+        """What was chosen and what happened: blocks, variant, calibration, health."""
+        return {
+            "method": self.name,
+            "variant": self.variant,
+            "blocks": list(self.blocks),
+            "calibration": (self.calibration_result or {}).get("steps", {}),
+            "health": self.monitor.counts(),
+            "divergence_spans_s": [(a, b) for a, b, _ in self.monitor.spans()],
+        }

@@ -1,0 +1,196 @@
+"""The recommended estimator: blocks from the streams, self-calibration, NIS health, targets."""
+
+from __future__ import annotations
+
+import math
+import warnings
+from dataclasses import replace
+
+import numpy as np
+import pandas as pd
+import pytest
+from scipy.stats import chi2
+
+from indoorloc import fusion
+from indoorloc.evaluation import evaluate
+from indoorloc.experiments.consistent_filter import STOPS, held_out_log, matched_log
+from indoorloc.fusion.ekf import SCALE_EKF_PARAMS, EKFParams
+from indoorloc.fusion.health import HealthMonitor, HealthParams, inflate_pose
+from indoorloc.fusion.params import override
+from indoorloc.fusion.recommended import (
+    Recommended,
+    RecommendedParams,
+    choose_blocks,
+    stated_noise,
+)
+from indoorloc.logs import Log, read_log, write_log
+from indoorloc.simulation.scenarios import run_scenario
+
+
+def test_default_method_is_registered_and_exported():
+    assert fusion.DEFAULT_METHOD == "recommended"
+    assert fusion.DEFAULT_METHOD in fusion.method_names()
+
+
+def test_blocks_follow_the_streams():
+    northstar = {"wheels": ["t"], "beacon": ["t", "x", "y", "theta"]}
+    fiducial = {"odometry": ["t"], "beacon": ["t", "x", "y", "theta", "beacon_id"]}
+    laser = {"wheels": ["t"], "landmark_obs": ["t", "landmark_id"]}
+    assert choose_blocks(northstar, False) == ("beacon_errors", "fix_thinning")
+    assert choose_blocks(fiducial, False) == ("odometry_scales", "range_scale", "fix_thinning")
+    assert choose_blocks(laser, True) == ("odometry_scales", "range_scale")
+    assert choose_blocks(laser, False) == ()  # sightings without a map cannot be used
+    assert choose_blocks({"wheels": ["t"], "gyro": ["t"]}, False) == ()
+
+
+def test_stated_noise_replaces_the_defaults():
+    meta = {"sensors": {"lidar": {"stream": "landmark_obs", "noise": {
+        "range_std_m": 0.01, "bearing_std_rad": 0.005}}}}  # fmt: skip
+    p = stated_noise(meta, EKFParams())
+    assert p.landmark_range_std_m == 0.01 and p.landmark_bearing_std_rad == 0.005
+    assert p.landmark_range_rel == EKFParams().landmark_range_rel  # not stated: the default
+    assert stated_noise({}, SCALE_EKF_PARAMS) == SCALE_EKF_PARAMS
+
+
+def test_param_overrides_are_typed_and_unknown_keys_named():
+    p = RecommendedParams(filter=EKFParams())
+    q = override(p, ["fix_var_factor=8", "health.window_n=40", "xy_std_m=0.1", "self_calibrate=no"])
+    assert q.filter.fix_var_factor == 8.0 and isinstance(q.filter.fix_var_factor, float)
+    assert q.health.window_n == 40 and isinstance(q.health.window_n, int)
+    assert q.filter.beacon.xy_std_m == 0.1 and q.self_calibrate is False
+    assert override(EKFParams(), ["beacon_latency_s=none"]).beacon_latency_s is None
+    with pytest.raises(ValueError, match="did you mean fix_var_factor"):
+        override(p, ["fix_var_factr=8"])
+    with pytest.raises(ValueError, match="expected int"):
+        override(p, ["window_n=4.5"])
+
+
+def test_monitor_stays_quiet_on_consistent_innovations_and_fires_on_large_ones():
+    rng = np.random.default_rng(0)
+    gates = {2: float(chi2.ppf(0.999, 2))}
+    quiet = HealthMonitor(HealthParams(), gates)
+    for i, nis in enumerate(rng.chisquare(2, 2000)):
+        assert quiet.add(0.1 * i, "landmark_obs", nis, 2) is None
+    loud = HealthMonitor(HealthParams(), gates)
+    fired = [
+        loud.add(0.1 * i, "landmark_obs", nis, 2) for i, nis in enumerate(4 * rng.chisquare(2, 200))
+    ]
+    assert sum(f is not None for f in fired) >= 5
+    # every reading gated out: the window's mean is the gate, the factor gate / dof
+    lost = HealthMonitor(HealthParams(window_n=10), gates)
+    f = [lost.add(i, "landmark_obs", 1e9, 2) for i in range(10)]
+    assert f[-1] == pytest.approx(gates[2] / 2) and f[:-1] == [None] * 9
+
+
+def test_inflating_the_pose_keeps_correlations_and_other_states():
+    P = np.array(
+        [[4.0, 1.0, 0.2, 0.1], [1.0, 3.0, 0.1, 0.0], [0.2, 0.1, 1.0, 0.05], [0.1, 0.0, 0.05, 0.5]]
+    )
+    Q = inflate_pose(P, 9.0)
+    np.testing.assert_allclose(np.diag(Q)[:3], 9.0 * np.diag(P)[:3])
+    assert Q[3, 3] == P[3, 3]
+    corr = lambda M: M / np.sqrt(np.outer(np.diag(M), np.diag(M)))  # noqa: E731
+    np.testing.assert_allclose(corr(Q), corr(P), atol=1e-15)
+
+
+def test_the_odometry_delay_equals_replaying_the_shifted_log():
+    # commands that lead the motion by 0.2 s, held online, against the log re-stamped
+    log = held_out_log(0, duration_s=30.0)
+    wh = log.wheels
+    odometry = pd.DataFrame({
+        "t": wh["t"],
+        "v": 0.5 * (wh["v_left"] + wh["v_right"]),
+        "omega": (wh["v_right"] - wh["v_left"]) / log.robot.wheelbase_m,
+    })  # fmt: skip
+    streams = {k: s for k, s in log.streams.items() if k != "wheels"}
+    raw = Log(
+        {**log.meta, "calibration": {"odometry_delay_s": 0.2}}, {**streams, "odometry": odometry}
+    )
+    shifted = Log(log.meta, {**streams, "odometry": odometry.assign(t=odometry["t"] + 0.2)})
+    rec = Recommended(raw.robot, raw.meta, RecommendedParams(filter=EKFParams()), raw.landmarks)
+    a = fusion.localize(raw, rec)
+    b = fusion.localize(shifted, fusion.make("ekf", shifted))
+    both = a.merge(b, on="t", suffixes=("_a", "_b"))
+    assert len(both) > 100  # the sighting instants, at least
+    for c in ("x", "y", "theta", "cov_xx"):
+        np.testing.assert_allclose(both[f"{c}_a"], both[f"{c}_b"], rtol=1e-12, atol=1e-15)
+
+
+def test_held_out_log_stays_consistent_and_never_diverges():
+    # a laser ahead of the axle, no gyro, wheels noisier and 3 % long: unlike the samples
+    for seed in (0, 1):
+        log = held_out_log(seed, duration_s=200.0)
+        est = fusion.make(fusion.DEFAULT_METHOD, log)
+        frame = fusion.localize(log, est)
+        r = evaluate(log.ground_truth, frame)
+        assert est.variant == "ekf_scale"
+        assert 1.5 <= r["nees_mean"] <= 6.0  # measured 4.1 and 4.2 on 300 s
+        assert (frame["health"] == "ok").all() and not est.monitor.events
+        assert r["max_error_m"] < 0.15
+
+
+@pytest.mark.parametrize("to", [(1.2, -0.3, math.pi), (1.5, 1.0, 0.5)])
+def test_a_kidnapped_robot_with_only_landmarks_is_found_again(to):
+    # carried away at 30 s, the encoders see nothing: every sighting is gated out after
+    cfg = replace(STOPS, duration_s=120.0, kidnap_at_s=30.0, kidnap_to=to,
+                  beacon_period_s=0.0, landmark_period_s=0.2)  # fmt: skip
+    log = matched_log(np.random.default_rng(0), cfg)
+    gt = log.ground_truth
+
+    def error_after_60s(frame):
+        late = frame[frame["t"] > 60.0]
+        return np.hypot(late["x"] - np.interp(late["t"], gt["t"], gt["x"]),
+                        late["y"] - np.interp(late["t"], gt["t"], gt["y"])).max()  # fmt: skip
+
+    # lost for good: a sighting cannot reset a pose, and the gate keeps out the rest
+    assert error_after_60s(fusion.localize(log, "ekf_scale")) > 1.0  # measured 1.5-4.5 m
+    est = fusion.make(fusion.DEFAULT_METHOD, log)
+    frame = fusion.localize(log, est)
+    assert error_after_60s(frame) < 0.1  # measured 4 cm
+    inflated = frame.loc[frame["health"] == "inflated", "t"]
+    assert len(inflated) >= 1 and inflated.min() > 30.0  # none before the kidnapping
+    assert est.describe()["health"]["landmark_obs"]["inflated"] == len(inflated)
+
+
+@pytest.mark.slow
+def test_simulated_experiment2_meets_the_target_on_8_seeds():
+    final, nees = [], []
+    for seed in range(8):
+        log = run_scenario("exp2", seed=seed)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", RuntimeWarning)
+            r = evaluate(log.ground_truth, fusion.localize(log, fusion.DEFAULT_METHOD))
+        final.append(r["error_pct_of_distance"]["final"])
+        nees.append(r["nees_mean"])
+    # Eq. 27 at the end of each run (measured 0.58-0.77 %); NEES measured 3.0-4.9
+    assert max(final) <= 1.0
+    assert 1.5 <= np.mean(nees) <= 6.0 and max(nees) <= 8.0
+
+
+def test_localize_without_method_runs_the_default(tmp_path, cli):
+    d = write_log(held_out_log(3, duration_s=20.0), tmp_path / "log")
+    out = tmp_path / "est.csv"
+    code, _, err = cli("localize", d, "--out", out)
+    assert code == 0, err
+    assert "recommended:" in err and "ekf_scale" in err and "health:" in err
+    est = pd.read_csv(out)
+    assert list(est.columns[:10]) == ["t", "x", "y", "theta", *fusion.base.COV_COLUMNS]
+    assert set(est["health"]) <= {"ok", "inflated", "reset"}
+    ref = fusion.localize(read_log(d), fusion.DEFAULT_METHOD)
+    np.testing.assert_allclose(est["x"], ref["x"], rtol=1e-12)
+    code, _, err = cli("localize", d, "--out", out, "--param", "fix_var_factor=1")
+    assert code == 0, err
+    code, _, err = cli("localize", d, "--out", out, "--param", "fix_var_factr=1")
+    assert code == 2 and "did you mean fix_var_factor" in err and len(err.strip().splitlines()) == 1
+    code, _, err = cli("localize", d, "--out", out, "--method", "method2")
+    assert code == 2 and "method2 needs the gyro stream" in err
+
+
+def test_recommended_with_params_given_uses_them_exactly():
+    log = held_out_log(4, duration_s=20.0)
+    p = RecommendedParams(filter=replace(SCALE_EKF_PARAMS, fix_var_factor=1.0))
+    est = fusion.make(fusion.DEFAULT_METHOD, log, params=p)
+    assert est.filter.params.fix_var_factor == 1.0
+    assert math.isclose(
+        est.params.filter.landmark_range_std_m, SCALE_EKF_PARAMS.landmark_range_std_m
+    )
