@@ -63,6 +63,9 @@ def test_report_on_the_sample_log_is_one_self_contained_page(tmp_path):
     for name in ("odometry", "gyrodometry", "method2", "ekf", "ekf_coloured"):
         assert re.search(rf"\b{name}\b", html)
     assert "ate_rmse_m" in html
+    # it opens with the verdict: the recommended estimator, its scores, its warnings
+    assert html.index("Recommended estimator: recommended") < html.index("Every estimator")
+    assert re.search(r"ATE 0\.\d{3} m, mean NEES \d+\.\d\d", html)
 
 
 def test_report_refuses_a_bad_log_with_the_validators_message(tmp_path, cli):

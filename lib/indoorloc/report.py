@@ -39,7 +39,6 @@ from scipy.stats import median_abs_deviation
 
 from . import fusion
 from .calibration.mount import (
-    MARKER_COLUMNS,
     MountCalibration,
     _rotate,  # each row of p (N, 2) by its own angle
     apply_mount,
@@ -68,12 +67,14 @@ __all__ = [
     "plot_errors",
     "plot_trajectories",
     "prepare",
+    "recommended_verdict",
     "reference_std_m",
     "reference_vs_dead_reckoning",
     "reported_track",
     "scored_mask",
     "scored_rpe",
     "sighting_error",
+    "verdict_text",
     "write_report",
 ]
 
@@ -117,9 +118,9 @@ def applicable_methods(log: Log) -> list[str]:
 
 
 def _needs_mount(log: Log) -> bool:
-    b = log.beacon
-    stated = log.meta.get("source", {}).get("beacon_mount_stated", True)
-    return b is not None and not stated and all(c in b for c in MARKER_COLUMNS)
+    from .calibration.from_log import mount_unstated
+
+    return mount_unstated(log)
 
 
 def prepare(log: Log, mount: MountCalibration | str | None = "auto") -> tuple[Log, dict]:
@@ -157,6 +158,72 @@ def prepare(log: Log, mount: MountCalibration | str | None = "auto") -> tuple[Lo
             "pairs": m.pairs,
         }
     return log, info
+
+
+STREAMS_NOT_SENSED = ("ground_truth", "landmarks")
+"""Streams of a log that are not sensor readings (the reference, the landmark map)."""
+
+
+def recommended_verdict(log: Log) -> dict:
+    """What ``indoorloc report`` opens with: the recommended estimator on ``log`` as is.
+
+    Runs :data:`~indoorloc.fusion.DEFAULT_METHOD` over the log (it calibrates itself and
+    picks its state blocks; :mod:`indoorloc.fusion.recommended`) and returns what it
+    chose (``variant``, ``blocks``, ``calibration``), its health (responses per stream,
+    ``divergence_spans_s``), its ``ate_rmse_m`` and ``nees_mean`` on the scored rows
+    where the log has a reference (NaN otherwise), the ``estimate`` itself, and
+    ``warnings``: divergence spans, streams the estimator does not use, sensors whose
+    noise the log does not state (the filter's defaults stand in).
+    """
+    est = fusion.make(fusion.DEFAULT_METHOD, log)
+    frame = fusion.localize(log, est)
+    info = est.describe()
+    seen = Log(est.meta, log.streams)  # the calibrated meta: an estimated mount counts
+    track = reported_track(seen, frame)
+    ate = nees_mean = math.nan
+    if log.ground_truth is not None:
+        s = _score(log.ground_truth, track)
+        ate, nees_mean = s["ate_rmse_m"], s["nees_mean"]
+    warnings_ = [
+        f"divergence at t = {a:.1f}-{b:.1f} s: covariance inflated or pose reset"
+        for a, b in info["divergence_spans_s"]
+    ]
+    f = est.filter
+    unused = [
+        name
+        for name in log.streams
+        if name not in STREAMS_NOT_SENSED
+        and (getattr(f, f"on_{name}", None) is None or (name == "landmark_obs" and not f.landmarks))
+    ]
+    if unused:
+        warnings_.append(f"streams not used: {', '.join(unused)}")
+    silent = [
+        name
+        for name, sensor in log.meta.get("sensors", {}).items()
+        if isinstance(sensor, dict) and sensor.get("logged", True) and not sensor.get("noise")
+    ]
+    if silent:
+        warnings_.append(f"sensors without stated noise (defaults used): {', '.join(silent)}")
+    return {
+        **info,
+        "ate_rmse_m": ate,
+        "nees_mean": nees_mean,
+        "warnings": warnings_,
+        "estimate": track,
+    }
+
+
+def verdict_text(v: dict) -> str:
+    """:func:`recommended_verdict` as a few lines for a person."""
+    from .fusion.recommended import summary_lines
+
+    if math.isfinite(v["ate_rmse_m"]):
+        score = f"ATE {v['ate_rmse_m']:.3f} m, mean NEES {v['nees_mean']:.2f} (3: consistent)"
+    else:
+        score = "no reference: ATE and NEES cannot be scored"
+    lines = [f"Recommended estimator: {v['method']}", score, *summary_lines(v)]
+    lines += [f"warning: {w}" for w in v["warnings"]] or ["no warnings"]
+    return "\n".join(lines)
 
 
 def reported_track(log: Log, estimate: pd.DataFrame) -> pd.DataFrame:
@@ -279,14 +346,22 @@ def analyse(
     (:func:`~indoorloc.fusion.marker_map.point_landmarks`, after the mount is
     calibrated). ``options``: keyword arguments of :func:`~indoorloc.fusion.make` per
     method (e.g. ``{"ekf_scale": {"params": ...}}``), for the online and smoothed runs.
+    The recommended estimator (:data:`~indoorloc.fusion.DEFAULT_METHOD`) is given the
+    log as it came, since it calibrates itself (its estimate is reported through the
+    mount it estimated).
     """
     ready, cal = prepare(log, mount)
     if points:
         ready = point_landmarks(ready)
     names = applicable_methods(ready) if methods is None else methods
     kw = options or {}
-    filters = {m: fusion.make(m, ready, **kw.get(m, {})) for m in names}
-    estimates = {m: reported_track(ready, fusion.localize(ready, f)) for m, f in filters.items()}
+    # the recommended estimator calibrates itself: it is handed the log as it came
+    source = {m: log if m == fusion.DEFAULT_METHOD and not points else ready for m in names}
+    filters = {m: fusion.make(m, source[m], **kw.get(m, {})) for m in names}
+    estimates = {
+        m: reported_track(Log(f.meta, source[m].streams), fusion.localize(source[m], f))
+        for m, f in filters.items()
+    }
     for m in smoothed:
         if m in names:
             estimates[f"{m}+rts"] = reported_track(ready, smooth(ready, m, **kw.get(m, {})))

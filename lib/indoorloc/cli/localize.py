@@ -76,24 +76,7 @@ def handle(args) -> int:
         file=sys.stderr,
     )
     if hasattr(est, "describe"):
-        print(health_summary(est.describe()), file=sys.stderr)
+        from ..fusion.recommended import summary_lines
+
+        print("\n".join(f"  {line}" for line in summary_lines(est.describe())), file=sys.stderr)
     return 0
-
-
-def health_summary(info: dict) -> str:
-    """Lines for the user: what the recommended estimator chose and how its health went."""
-    blocks = ", ".join(info["blocks"]) or "none"
-    lines = [f"  filter: {info['variant']} (state blocks: {blocks})"]
-    for step, found in info["calibration"].items():
-        vals = ", ".join(
-            f"{k}={v:.4g}" if isinstance(v, float) else f"{k}={v}" for k, v in found.items()
-        )
-        lines.append(f"  calibrated from the log: {step}: {vals}")
-    if not info["health"]:
-        lines.append("  health: no divergence detected (windowed NIS within its bound)")
-    for stream, acts in info["health"].items():
-        what = ", ".join(f"{n} {a}" for a, n in acts.items())
-        lines.append(f"  health: {stream}: {what}")
-    for a, b in info["divergence_spans_s"]:
-        lines.append(f"  divergence at t = {a:.1f}-{b:.1f} s (rows marked in the health column)")
-    return "\n".join(lines)

@@ -351,9 +351,10 @@ def lab_comparison(seed: int = 0, scenario: str = "exp2", methods=LAB_METHODS) -
 
 
 def kidnap_study(seed: int = 0, config: MatchedConfig | None = None) -> dict:
-    """Position error against time of the PF (no prior) and the EKF (home prior) when
-    the robot is carried away at ``kidnap_at_s``; beacon fixes, and landmarks only (the
-    EKF's "lost" rule reads beacon fixes: with landmarks alone it has none)."""
+    """Position error against time of the PF (no prior), the EKF (home prior) and the
+    recommended estimator when the robot is carried away at ``kidnap_at_s``; beacon
+    fixes, and landmarks only (the EKF's "lost" rule reads beacon fixes: with landmarks
+    alone it has none, and only the recommended estimator's NIS monitor notices)."""
     from ..fusion.base import localize
 
     base = config or replace(
@@ -372,6 +373,7 @@ def kidnap_study(seed: int = 0, config: MatchedConfig | None = None) -> dict:
         ("ekf_beacon", base, "ekf"),
         ("pf_landmarks", lm, "pf"),
         ("ekf_landmarks", lm, "ekf"),
+        ("recommended_landmarks", lm, "recommended"),
     ):
         log = matched_log(np.random.default_rng(seed), cfg)
         est = localize(log, method, landmarks=log.landmarks)

@@ -71,6 +71,7 @@ __all__ = [
     "RecommendedParams",
     "choose_blocks",
     "stated_noise",
+    "summary_lines",
 ]
 
 DEFAULT_METHOD = "recommended"
@@ -288,3 +289,18 @@ class Recommended(Estimator):
             "health": self.monitor.counts(),
             "divergence_spans_s": [(a, b) for a, b, _ in self.monitor.spans()],
         }
+
+
+def summary_lines(info: dict) -> list[str]:
+    """:meth:`Recommended.describe` as lines for a person (``localize``, ``report``)."""
+    lines = [f"filter: {info['variant']} (state blocks: {', '.join(info['blocks']) or 'none'})"]
+    for step, found in info["calibration"].items():
+        vals = (f"{k}={v:.4g}" if isinstance(v, float) else f"{k}={v}" for k, v in found.items())
+        lines.append(f"calibrated from the log: {step}: {', '.join(vals)}")
+    if not info["health"]:
+        lines.append("health: no divergence (every window's NIS within its bound)")
+    for stream, acts in info["health"].items():
+        lines.append(f"health: {stream}: " + ", ".join(f"{n} {a}" for a, n in acts.items()))
+    for a, b in info["divergence_spans_s"]:
+        lines.append(f"divergence at t = {a:.1f}-{b:.1f} s (rows marked in the health column)")
+    return lines

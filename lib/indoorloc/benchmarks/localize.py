@@ -1,0 +1,46 @@
+"""Speed of ``indoorloc localize`` with the default estimator, end to end.
+
+The log is a 20-minute wheel-and-laser log like the one that motivated the default
+(:func:`~indoorloc.experiments.consistent_filter.held_out_log`: wheel speeds at 50 Hz,
+range-bearing sightings at 5 Hz; about 70k messages). *End to end* is what the command
+does after reading the files: build the estimator for the log (its self-calibration
+included), replay every message, build the estimate table. The baseline in the same
+run is filterpy's EKF (:class:`~indoorloc.fusion.ekf.FilterpyEKF`, method
+``ekf_filterpy``) over the same log the same way. Each rate is the best of a few repeats.
+"""
+
+from __future__ import annotations
+
+import time
+
+from ..experiments.consistent_filter import held_out_log
+from ..fusion import DEFAULT_METHOD, localize, make
+from . import register_bench
+
+NOT_MESSAGES = ("ground_truth", "landmarks")
+
+
+def _rate(log, method: str, repeats: int) -> float:
+    n = sum(len(f) for name, f in log.streams.items() if name not in NOT_MESSAGES)
+    best = 0.0
+    for _ in range(repeats):
+        tic = time.perf_counter()
+        localize(log, make(method, log))
+        best = max(best, n / (time.perf_counter() - tic))
+    return best
+
+
+@register_bench("localize")
+def localize_rates(quick: bool = False) -> dict:
+    log = held_out_log(0, duration_s=120.0 if quick else 1200.0)
+    repeats = 1 if quick else 2
+    default = _rate(log, DEFAULT_METHOD, repeats)
+    filterpy = _rate(log, "ekf_filterpy", repeats)
+    return {
+        "localize_messages": sum(
+            len(f) for name, f in log.streams.items() if name not in NOT_MESSAGES
+        ),
+        "localize_messages_per_s": default,
+        "localize_filterpy_ekf_messages_per_s": filterpy,
+        "localize_speedup_vs_filterpy": default / filterpy,
+    }
