@@ -178,6 +178,7 @@ def test_localize_without_method_runs_the_default(tmp_path, cli):
     assert set(est["health"]) <= {"ok", "inflated", "reset"}
     ref = fusion.localize(read_log(d), fusion.DEFAULT_METHOD)
     np.testing.assert_allclose(est["x"], ref["x"], rtol=1e-12)
+    assert cli("evaluate", d, "--estimate", out, "--json")[0] == 0  # the extra column is no bother
     code, _, err = cli("localize", d, "--out", out, "--param", "fix_var_factor=1")
     assert code == 0, err
     code, _, err = cli("localize", d, "--out", out, "--param", "fix_var_factr=1")

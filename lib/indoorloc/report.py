@@ -185,7 +185,8 @@ def recommended_verdict(log: Log) -> dict:
         s = _score(log.ground_truth, track)
         ate, nees_mean = s["ate_rmse_m"], s["nees_mean"]
     warnings_ = [
-        f"divergence at t = {a:.1f}-{b:.1f} s: covariance inflated or pose reset"
+        f"innovations above their bound at t = {a:.1f}-{b:.1f} s: covariance inflated or "
+        "pose reset (a sensor noisier than stated, or a filter gone wrong)"
         for a, b in info["divergence_spans_s"]
     ]
     f = est.filter

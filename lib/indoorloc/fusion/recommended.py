@@ -298,9 +298,9 @@ def summary_lines(info: dict) -> list[str]:
         vals = (f"{k}={v:.4g}" if isinstance(v, float) else f"{k}={v}" for k, v in found.items())
         lines.append(f"calibrated from the log: {step}: {', '.join(vals)}")
     if not info["health"]:
-        lines.append("health: no divergence (every window's NIS within its bound)")
+        lines.append("health: every window's NIS within its chi-square bound")
     for stream, acts in info["health"].items():
         lines.append(f"health: {stream}: " + ", ".join(f"{n} {a}" for a, n in acts.items()))
     for a, b in info["divergence_spans_s"]:
-        lines.append(f"divergence at t = {a:.1f}-{b:.1f} s (rows marked in the health column)")
+        lines.append(f"NIS above its bound at t = {a:.1f}-{b:.1f} s (rows marked in column health)")
     return lines
