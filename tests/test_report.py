@@ -64,7 +64,7 @@ def test_report_on_the_sample_log_is_one_self_contained_page(tmp_path):
         assert re.search(rf"\b{name}\b", html)
     assert "ate_rmse_m" in html
     # it opens with the verdict: the recommended estimator, its scores, its warnings
-    assert html.index("Recommended estimator: recommended") < html.index("Every estimator")
+    assert html.index("Recommended estimator: recommended") < html.index('src="data:image/png')
     assert re.search(r"ATE 0\.\d{3} m, mean NEES \d+\.\d\d", html)
 
 
