@@ -67,7 +67,10 @@ __all__ = [
     "LogCalibration",
     "Stops",
     "calibrate_log",
+    "calibrated_meta",
     "gyro_bias_at_rest",
+    "mount_unstated",
+    "self_calibration",
     "still_stops",
     "wheel_travel",
 ]
@@ -532,3 +535,68 @@ def _mount(log: Log, src: dict, out: LogCalibration) -> None:
         )
     else:
         out.notes.append("beacon mount: fixes carry neither a heading nor a marker position")
+
+
+# ------------------------------------------------------- for an estimator, online
+def mount_unstated(log: Log) -> bool:
+    """Whether the log's fix sensor has a mount to calibrate (not stated, marker columns)."""
+    b = log.beacon
+    stated = log.meta.get("source", {}).get("beacon_mount_stated", True)
+    return b is not None and not stated and all(c in b for c in MARKER_COLUMNS)
+
+
+def self_calibration(log: Log) -> dict:
+    """What the recommended estimator takes from :func:`calibrate_log`'s steps, as tables.
+
+    The estimator applies only what is safe to apply without a person looking at it: the
+    gyro bias at rest; for commanded velocities with landmark sightings their delay and
+    scales (as ``c_left = c_right = v_scale``, ``epsilon = v_scale / omega_scale`` and
+    ``odometry_delay_s``, which the estimator applies online); and a fix sensor's mount
+    where the log says it does not state one. Returns ``{"calibration": {...}, "mounts":
+    {...}, "steps": {...}}``: a ``[calibration]`` table, estimated mounts by sensor, and
+    what each step found, for a report.
+    """
+    cal: dict = {}
+    steps: dict = {}
+    mounts: dict = {}
+    if log.gyro is not None and (log.odometry is not None or log.wheels is not None):
+        try:
+            est, _, n_stops = gyro_bias_at_rest(log)
+        except ValueError:  # no stop long enough: the filter's bias state starts at 0
+            pass
+        else:
+            cal["gyro_bias_rad_s"] = est.bias_rad_s
+            cal["gyro_bias_std_rad_s"] = est.std_rad_s
+            steps["gyro_bias"] = {"samples": int(est.n), "stops": int(n_stops)}
+    src = log.meta.get("source", {})
+    if src.get("odometry_is_commands") and log.landmark_obs is not None:
+        c = calibrate_commands(log)
+        cal.update(
+            c_left=c.v_scale,
+            c_right=c.v_scale,
+            epsilon=c.v_scale / c.omega_scale,
+            odometry_delay_s=c.delay_s,
+        )
+        steps["commands"] = {
+            "delay_s": c.delay_s, "v_scale": c.v_scale, "omega_scale": c.omega_scale,
+            "pairs": c.pairs,
+        }  # fmt: skip
+    if mount_unstated(log):
+        m = calibrate_mount(log)
+        mounts["beacon"] = {"x_m": m.x_m, "y_m": m.y_m, "theta_rad": m.theta_rad}
+        steps["mount"] = {**mounts["beacon"], "delay_s": m.delay_s, "pairs": m.pairs}
+    return {"calibration": cal, "mounts": mounts, "steps": steps}
+
+
+def calibrated_meta(meta: dict, result: dict) -> dict:
+    """A copy of ``meta`` with :func:`self_calibration`'s result written in.
+
+    Keys already in the log's ``[calibration]`` win (a stated calibration is not
+    overwritten); estimated mounts replace the unstated ones.
+    """
+    out = copy.deepcopy(meta or {})
+    out["calibration"] = {**result.get("calibration", {}), **out.get("calibration", {})}
+    sensors = out.setdefault("sensors", {})
+    for name, mount in result.get("mounts", {}).items():
+        sensors.setdefault(name, {})["mount"] = dict(mount)
+    return out
