@@ -16,6 +16,7 @@ from indoorloc.evaluation import evaluate
 from indoorloc.experiments.consistent_filter import STOPS, held_out_log, matched_log
 from indoorloc.fusion.ekf import SCALE_EKF_PARAMS, EKFParams
 from indoorloc.fusion.health import HealthMonitor, HealthParams, inflate_pose
+from indoorloc.fusion.noise import with_sample_rates
 from indoorloc.fusion.params import override
 from indoorloc.fusion.recommended import (
     Recommended,
@@ -97,7 +98,8 @@ def test_the_odometry_delay_equals_replaying_the_shifted_log():
         {**log.meta, "calibration": {"odometry_delay_s": 0.2}}, {**streams, "odometry": odometry}
     )
     shifted = Log(log.meta, {**streams, "odometry": odometry.assign(t=odometry["t"] + 0.2)})
-    rec = Recommended(raw.robot, raw.meta, RecommendedParams(filter=EKFParams()), raw.landmarks)
+    meta = with_sample_rates(raw)  # as make() gives every estimator: stated noise per sample
+    rec = Recommended(raw.robot, meta, RecommendedParams(filter=EKFParams()), raw.landmarks)
     a = fusion.localize(raw, rec)
     b = fusion.localize(shifted, fusion.make("ekf", shifted))
     both = a.merge(b, on="t", suffixes=("_a", "_b"))
