@@ -14,6 +14,7 @@ parts:
       - file: notebooks/consistent_filter
       - file: notebooks/navigation
       - file: notebooks/experiments
+      - file: notebooks/reproduction
       - file: notebooks/real_robots
   - caption: Teaching
     chapters:

@@ -776,7 +776,7 @@ def frame_times(truth: pd.DataFrame, n_frames: int, still_weight_m_per_s: float 
     return np.interp(np.linspace(0.0, s[-1], n_frames), s, t)
 
 
-def animate_experiment2(log, estimates: dict, n_frames: int = 120, dpi: int = 60):
+def animate_experiment2(log, estimates: dict, n_frames: int = 120, dpi: int = 80):
     """Top view of experiment 2: the true robot, each estimator's pose and 95 % ellipse.
 
     ``estimates`` maps method names to :func:`indoorloc.fusion.localize` frames. Returns
@@ -809,7 +809,7 @@ def animate_experiment2(log, estimates: dict, n_frames: int = 120, dpi: int = 60
         artists.append((est, e_t, dot, nose, ell))
     label = ax.text(0.02, 0.97, "", transform=ax.transAxes, va="top", fontsize=8)
     dots = [a[2] for a in artists]
-    ax.legend(handles=[trail, *dots], loc="upper right", fontsize=7, framealpha=0.8)
+    ax.legend(handles=[trail, *dots], loc="upper right", fontsize=9, framealpha=0.8)
     fig.tight_layout()
 
     def draw(k):
