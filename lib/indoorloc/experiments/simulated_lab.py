@@ -131,48 +131,6 @@ def exp2_odometry_error_pct(seed: int = 0, engine: str = "kinematic", robot_true
     }
 
 
-def plot_lab(
-    ax, world: LabWorld | None = None, scenarios=("exp1-x", "exp1-y", "exp1-diag", "exp2")
-):
-    """Top view of the room: grid, floor defects, obstacles, projector, scenario paths."""
-    from matplotlib.patches import Polygon, Rectangle
-
-    w = world or thesis_lab()
-    (x0, y0), (x1, y1) = w.floor_min_m, w.floor_max_m
-    g = w.grid_spacing_m
-    for x in np.arange(math.ceil(x0 / g) * g, x1 + 1e-9, g):
-        ax.plot([x, x], [y0, y1], color="0.85", lw=0.6, zorder=0)
-    for y in np.arange(math.ceil(y0 / g) * g, y1 + 1e-9, g):
-        ax.plot([x0, x1], [y, y], color="0.85", lw=0.6, zorder=0)
-    for p in w.patches:
-        ax.add_patch(
-            Rectangle(
-                (p.x_min_m, p.y_min_m),
-                p.x_max_m - p.x_min_m,
-                p.y_max_m - p.y_min_m,
-                color=p.color_rgba[:3],
-                alpha=0.6,
-                label=p.name,
-            )
-        )
-    for b, style in zip(w.bumps, ("-", "--", ":", "-."), strict=False):
-        ax.plot([b.x0_m, b.x1_m], [b.y0_m, b.y1_m], style, lw=3, color="0.3", label=b.name)
-    for box in (*w.wall_boxes(), *w.obstacles):
-        ax.add_patch(Polygon(box.corners_xy(), color="0.55"))
-    for proj in w.projectors:
-        ax.plot(proj.x_m, proj.y_m, marker="*", ms=14, color="tab:blue", ls="", label="projector")
-    for name in scenarios:
-        sc = get_scenario(name)
-        pts = np.array([sc.start_pose[:2], *[(p.x_m, p.y_m) for p in sc.waypoints]])
-        ax.plot(pts[:, 0], pts[:, 1], ".-", ms=3, lw=1, label=name)
-    ax.set_aspect("equal")
-    ax.set_xlim(x0 - 0.15, x1 + 0.15)
-    ax.set_ylim(y0 - 0.15, y1 + 0.15)
-    ax.set_xlabel("x (m)")
-    ax.set_ylabel("y (m)")
-    return ax
-
-
 @register("simulated-lab", "PyBullet vs kinematic twin, floor defects, exp. 2 odometry (Sec. 3)")
 def simulated_lab(seed: int = 0, seeds: int = 1, quick: bool = False) -> dict:
     agree = engine_agreement()

@@ -786,12 +786,12 @@ def animate_experiment2(log, estimates: dict, n_frames: int = 120, dpi: int = 60
     from matplotlib.animation import FuncAnimation
     from matplotlib.patches import Ellipse
 
-    from .simulated_lab import plot_lab
+    from ..plots.simulated_lab import lab_top_view
 
     truth = log.ground_truth
     times = frame_times(truth, n_frames)
     fig, ax = plt.subplots(figsize=(5.2, 5.2), dpi=dpi)
-    plot_lab(ax, scenarios=())
+    lab_top_view(ax, scenarios=())
     ax.set(xlim=(-0.5, 3.5), ylim=(-0.5, 3.5), xlabel="x (m)", ylabel="y (m)")
     tt = truth["t"].to_numpy(dtype=float)
     txy = truth[["x", "y", "theta"]].to_numpy(dtype=float)

@@ -55,7 +55,8 @@ def table(
         ``{column: header}``: the columns to show, in this order, under these headers
         (a header carries its unit, "ATE (m)"). None shows every column as named.
     index
-        A header for the index; False hides the index; None keeps it as it is.
+        A header for the index, shown as the first column; False hides the index; None
+        keeps it as it is.
     digits
         Significant figures of every real number.
 
@@ -70,8 +71,9 @@ def table(
             raise KeyError(f"table: no column(s) {missing} in {list(frame.columns)}")
         frame = frame[list(columns)].rename(columns=columns)
     if isinstance(index, str):
-        frame = frame.rename_axis(index)
+        # The index becomes the first column: one header row, not two.
+        frame = frame.rename_axis(index).reset_index()
     styler = frame.style.format(lambda v: significant(v, digits))
-    if index is False:
+    if index is not None:
         styler = styler.hide(axis="index")
     return styler
