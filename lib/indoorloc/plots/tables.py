@@ -9,6 +9,7 @@ from __future__ import annotations
 import math
 from numbers import Integral, Real
 
+import numpy as np
 import pandas as pd
 from pandas.io.formats.style import Styler
 
@@ -19,9 +20,12 @@ def significant(value, digits: int = 3) -> str:
     """``value`` to ``digits`` significant figures, without an exponent where one is not needed.
 
     1234.5 -> "1230", 0.012345 -> "0.0123", 2.0 -> "2.00"; integers and text are printed
-    as they are; NaN is a dash. Magnitudes below 1e-3 or from 1e6 up use an exponent.
+    as they are; NaN is a dash; booleans are "yes" and "no". Magnitudes below 1e-3 or
+    from 1e6 up use an exponent.
     """
-    if isinstance(value, bool) or not isinstance(value, Real):
+    if isinstance(value, bool | np.bool_):
+        return "yes" if value else "no"
+    if not isinstance(value, Real):
         return str(value)
     if isinstance(value, Integral):
         return str(value)
