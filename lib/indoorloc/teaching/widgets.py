@@ -117,9 +117,10 @@ def plot_gyrodometry_qr(q_yaw=1e-4, r_gyro=1e-5, r_wheel=0.952, ax=None, seed: i
     fig, ax = _figure(ax, (6.0, 3.6))
     run = gyrodometry_qr_run(q_yaw, r_gyro, r_wheel, seed=seed)
     t = run["t_s"]
+    # The filter often follows the gyro: wide underneath, the gyro dashed on top.
+    ax.plot(t, np.degrees(run["filter_rad"]), color="C0", lw=3, alpha=0.6, label="filter")
     ax.plot(t, np.degrees(run["odometry_rad"]), color="C1", label="odometry")
-    ax.plot(t, np.degrees(run["gyro_rad"]), color="C2", label="gyro alone")
-    ax.plot(t, np.degrees(run["filter_rad"]), color="C0", lw=2, label="filter")
+    ax.plot(t, np.degrees(run["gyro_rad"]), color="C2", ls="--", label="gyro alone")
     ax.axvline(run["slip_t_s"], color="0.6", ls=":", lw=1)
     ax.set(
         xlabel="t (s)",
