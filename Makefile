@@ -29,6 +29,7 @@ $(MATHJAX)/package.json:
 
 _build/html/index.html: $(STAMP) $(MATHJAX)/package.json $(BOOK_SOURCES)
 	rm -rf _build/html _build/.doctrees
+	$(BIN)/jupytext --to ipynb $(NOTEBOOKS)  # the launch buttons open these (book/_config.yml)
 	$(BIN)/jupyter-book build . --config book/_config.yml --toc book/_toc.yml \
 		-W -n --keep-going
 	test -f $@

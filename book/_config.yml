@@ -5,7 +5,9 @@ author: "The indoorloc authors, after J. Zhou (2011)"
 copyright: "2026"
 logo: ""
 only_build_toc_files: true
-exclude_patterns: [".*", "**/.*", "_build", "lib", "tests", "data", "README.md", "notebooks/exercises"]
+# notebooks/*.ipynb are the copies the launch buttons open (`make notebooks`), not sources.
+exclude_patterns: [".*", "**/.*", "_build", "lib", "tests", "data", "README.md", "notebooks/exercises",
+                   "notebooks/*.ipynb"]
 
 execute:
   # Every chapter runs on every build: the book is a test.
@@ -22,8 +24,10 @@ bibtex_bibfiles:
 
 # Launch buttons (Binder, Colab, JupyterHub) need the public repository's address:
 # set repository.url to where this book is published (a fork works too). Binder builds
-# from .binder/ (the pinned environment.txt); Colab opens the .ipynb copies that
-# `make notebooks` writes, so publish those on the branch Colab reads.
+# from .binder/ (the pinned environment.txt). Colab cannot run a MyST .md file: the theme
+# links a page's .ipynb instead when one sits beside its source at build time, so
+# `make book` writes those copies first (`make notebooks`); publish them on the branch
+# Colab and Binder read.
 repository:
   url: https://github.com/indoorloc/indoorloc
   path_to_book: ""

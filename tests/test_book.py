@@ -1,9 +1,13 @@
 """The built book, opened in a real headless browser (Debian's Chromium via Selenium).
 
 For every page in the table of contents: the chapter's title is there, every image
-loaded, MathJax typeset the math (no raw ``$$`` left), and no cell shows a traceback or
-an error. ``make test`` builds the book first and sets INDOORLOC_REQUIRE_BOOK=1, so a
-missing build fails there instead of skipping.
+loaded, MathJax typeset the math (no raw ``$$`` left), no cell shows a traceback or an
+error, the browser's console logs no error, nothing is fetched from another site (a CDN),
+no Markdown pipe table is left as raw text, and launch links open ``.ipynb`` notebooks.
+On the pages converted to numbered figures (:data:`CONVERTED_PAGES`), every image sits in
+a captioned figure and no visible code cell is longer than 15 lines. ``make test`` builds
+the book first and sets INDOORLOC_REQUIRE_BOOK=1, so a missing build fails there instead
+of skipping.
 """
 
 from __future__ import annotations
@@ -26,6 +30,20 @@ CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
 CHROMEDRIVER = shutil.which("chromedriver")
 
 pytestmark = pytest.mark.book
+
+CONVERTED_PAGES = (
+    "notebooks/introduction",
+    "notebooks/odometry",
+    "notebooks/sensors",
+    "notebooks/simulated_lab",
+    "notebooks/speed_estimation",
+    "notebooks/calibration",
+    "notebooks/gyrodometry",
+)
+"""Pages whose figures are all numbered and captioned and whose visible code is short.
+The one list to extend as the other chapters are converted (at the end: every page)."""
+
+MAX_VISIBLE_CELL_LINES = 15
 
 
 def toc_files() -> list[str]:
@@ -93,6 +111,7 @@ def browser():
         f"--user-data-dir={profile}",
     ):
         opts.add_argument(flag)
+    opts.set_capability("goog:loggingPrefs", {"browser": "ALL"})
     driver = webdriver.Chrome(service=Service(CHROMEDRIVER), options=opts)
     driver.set_page_load_timeout(60)
     driver.set_script_timeout(60)
@@ -112,9 +131,38 @@ return Array.from(document.images)
     .map(i => [i.getAttribute('src'), i.complete && i.naturalWidth > 0]);
 """
 
+# Everything the page loaded itself (scripts, styles, images, fonts, frames), by URL.
+RESOURCES = """
+return performance.getEntriesByType('resource').map(e => e.name)
+    .concat(Array.from(document.querySelectorAll('script[src], img[src], iframe[src]'))
+        .map(e => e.src))
+    .concat(Array.from(document.querySelectorAll('link[rel=stylesheet][href]'))
+        .map(e => e.href));
+"""
+
+# Images in the chapter's text that are not inside a figure with a caption.
+UNCAPTIONED_IMAGES = """
+const article = document.querySelector('article') || document.body;
+return Array.from(article.querySelectorAll('img'))
+    .filter(i => { const f = i.closest('figure'); return !(f && f.querySelector('figcaption')); })
+    .map(i => i.getAttribute('src'));
+"""
+
+# Lines of each code cell whose input the reader sees (not removed, not folded away).
+VISIBLE_INPUT_LINES = """
+return Array.from(document.querySelectorAll('.cell'))
+    .filter(c => !c.classList.contains('tag_hide-input') && !c.classList.contains('tag_hide-cell'))
+    .map(c => c.querySelector('.cell_input pre'))
+    .filter(pre => pre !== null)
+    .map(pre => pre.textContent.replace(/\\n$/, '').split('\\n').length);
+"""
+
+PIPE_TABLE = re.compile(r"\|\s*:?-{3,}:?\s*\|")
+
 
 @pytest.mark.parametrize("file", toc_files())
 def test_page(site, browser, file):
+    browser.get_log("browser")  # drop what the last page logged
     browser.get(f"{site}/{file}.html")
     math_nodes = browser.execute_script("return document.querySelectorAll('.math').length")
     status = browser.execute_async_script(WAIT_FOR_MATHJAX)
@@ -162,3 +210,50 @@ def test_every_chapter_is_in_the_toc():
     listed = set(toc_files())
     on_disk = {f"notebooks/{p.stem}" for p in (ROOT / "notebooks").glob("*.md")}
     assert on_disk <= listed, f"chapters missing from book/_toc.yml: {sorted(on_disk - listed)}"
+
+
+def _console_errors(browser) -> list[str]:
+    # Chromium asks every site for /favicon.ico; the book has none, which is no error.
+    return [
+        e["message"]
+        for e in browser.get_log("browser")
+        if e["level"] == "SEVERE" and "favicon.ico" not in e["message"]
+    ]
+
+
+@pytest.mark.parametrize("file", toc_files())
+def test_page_is_clean(site, browser, file):
+    """No console error, nothing from another site, no raw pipe table, .ipynb launch links."""
+    browser.get_log("browser")
+    browser.get(f"{site}/{file}.html")
+    browser.execute_async_script(WAIT_FOR_MATHJAX)
+    errors = _console_errors(browser)
+    assert not errors, f"console errors: {errors[:3]}"
+    foreign = sorted({u for u in browser.execute_script(RESOURCES) if not u.startswith(site)})
+    assert not foreign, f"assets from another site: {foreign[:5]}"
+    paragraphs = browser.execute_script(
+        "const a = document.querySelector('article') || document.body;"
+        "return Array.from(a.querySelectorAll('p')).map(p => p.innerText)"
+    )
+    raw = [p for p in paragraphs if PIPE_TABLE.search(p)]
+    assert not raw, f"a Markdown table left as text: {raw[0][:200]}"
+    launch = browser.execute_script(
+        "return Array.from(document.querySelectorAll('a[href]')).map(a => a.href)"
+        ".filter(h => h.includes('colab.research.google.com') || h.includes('mybinder.org'))"
+    )
+    wrong = [h for h in launch if not re.search(r"\.ipynb($|[?#])", h)]
+    assert not wrong, f"launch links that do not open a notebook: {wrong}"
+
+
+@pytest.mark.parametrize("file", CONVERTED_PAGES)
+def test_figures_are_captioned_and_code_is_short(site, browser, file):
+    browser.get(f"{site}/{file}.html")
+    loose = browser.execute_script(UNCAPTIONED_IMAGES)
+    assert not loose, f"images outside a captioned figure: {loose}"
+    lengths = browser.execute_script(VISIBLE_INPUT_LINES)
+    long = [n for n in lengths if n > MAX_VISIBLE_CELL_LINES]
+    assert not long, f"visible code cells of {long} lines (at most {MAX_VISIBLE_CELL_LINES})"
+
+
+def test_converted_pages_are_in_the_toc():
+    assert set(CONVERTED_PAGES) <= set(toc_files())

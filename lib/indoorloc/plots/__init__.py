@@ -3,4 +3,9 @@
 The chapters show the lesson's code and call these for everything a reader does not
 need to see: each function takes results from the library and returns a matplotlib
 figure (axes labelled with units) or a table with readable headers.
+
+Two helpers are shared by every chapter: :func:`indoorloc.plots.figures.figure` makes the
+figure (not through pyplot, so a glued figure shows once, under its caption) and
+:func:`indoorloc.plots.tables.table` formats a table (chosen columns, headers with units,
+three significant figures).
 """
