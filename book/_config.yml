@@ -51,6 +51,10 @@ latex:
 sphinx:
   extra_extensions:
     - sphinx_exercise
+  # book/_ext/indoorloc_book.py: each page's scripts listed once (a Sphinx 7 bug doubled
+  # sphinx-thebe's and the browser logged an error on every page).
+  local_extensions:
+    indoorloc_book: _ext
   config:
     # MathJax 3 comes from the npm registry at build time (`make book`) and is served
     # from the site itself, so math renders with no network.
