@@ -257,3 +257,25 @@ def test_figures_are_captioned_and_code_is_short(site, browser, file):
 
 def test_converted_pages_are_in_the_toc():
     assert set(CONVERTED_PAGES) <= set(toc_files())
+
+
+def test_a_nameless_script_is_listed_once():
+    # Sphinx 7 lists sphinx-thebe's inline configuration under None and under "".
+    import sys
+
+    from sphinx.builders.html._assets import _JavaScript
+
+    sys.path.insert(0, str(ROOT / "book" / "_ext"))
+    try:
+        from indoorloc_book import unique_scripts
+    finally:
+        sys.path.remove(str(ROOT / "book" / "_ext"))
+    body = "const THEBE_JS_URL = 'x'"
+    scripts = [
+        _JavaScript("_static/doctools.js", priority=200),
+        _JavaScript(None, body=body),
+        _JavaScript("", body=body),
+        _JavaScript("", body="const other = 1"),
+    ]
+    kept = unique_scripts(scripts)
+    assert [js.attributes.get("body") for js in kept] == [None, body, "const other = 1"]
