@@ -46,10 +46,12 @@ def test_trusting_the_gyro_less_lets_the_slip_through():
 def test_gyrodometry_figure_draws_the_three_headings():
     fig = widgets.plot_gyrodometry_qr(1e-4, 1e-3)
     ax = fig.axes[0]
-    labels = [line.get_label() for line in ax.get_lines() if not line.get_label().startswith("_")]
-    assert labels == ["odometry", "gyro alone", "filter"]
+    lines = {line.get_label(): line for line in ax.get_lines()}
+    assert {k for k in lines if not k.startswith("_")} == {"odometry", "gyro alone", "filter"}
+    # the filter often follows the gyro: the gyro is drawn dashed over it, not hidden
+    assert lines["gyro alone"].get_linestyle() == "--"
     run = widgets.gyrodometry_qr_run(1e-4, 1e-3)
-    np.testing.assert_allclose(ax.get_lines()[2].get_ydata(), np.degrees(run["filter_rad"]))
+    np.testing.assert_allclose(lines["filter"].get_ydata(), np.degrees(run["filter_rad"]))
     assert f"K[yaw, yaw] = {run['gyro_weight']:.2f}" in ax.get_title()
 
 
