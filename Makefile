@@ -9,6 +9,8 @@ BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 MATHJAX := .cache/npm/node_modules/mathjax
 NOTEBOOKS := $(wildcard notebooks/*.md)
+# Appendix pages with code cells are notebooks too (their launch buttons open the .ipynb).
+BOOK_NOTEBOOKS := $(shell grep -l '^kernelspec:' book/*.md 2>/dev/null)
 BOOK_SOURCES := $(NOTEBOOKS) $(wildcard book/*) $(shell find lib -name '*.py' 2>/dev/null)
 
 .PHONY: venv book test lint notebooks bench clean chromium
@@ -29,7 +31,7 @@ $(MATHJAX)/package.json:
 
 _build/html/index.html: $(STAMP) $(MATHJAX)/package.json $(BOOK_SOURCES)
 	rm -rf _build/html _build/.doctrees
-	$(BIN)/jupytext --to ipynb $(NOTEBOOKS)  # the launch buttons open these (book/_config.yml)
+	$(BIN)/jupytext --to ipynb $(NOTEBOOKS) $(BOOK_NOTEBOOKS)  # launch buttons open these
 	$(BIN)/jupyter-book build . --config book/_config.yml --toc book/_toc.yml \
 		-W -n --keep-going
 	test -f $@
@@ -51,10 +53,10 @@ test: lint book chromium
 	INDOORLOC_REQUIRE_BOOK=1 $(BIN)/python -m pytest -n 2
 
 notebooks: $(STAMP)
-	$(BIN)/jupytext --to ipynb $(NOTEBOOKS)
+	$(BIN)/jupytext --to ipynb $(NOTEBOOKS) $(BOOK_NOTEBOOKS)
 
 bench: $(STAMP)
 	$(BIN)/indoorloc bench --json
 
 clean:
-	rm -rf _build .pytest_cache .ruff_cache notebooks/*.ipynb
+	rm -rf _build .pytest_cache .ruff_cache notebooks/*.ipynb book/*.ipynb

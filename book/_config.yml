@@ -5,9 +5,10 @@ author: "The indoorloc authors, after J. Zhou (2011)"
 copyright: "2026"
 logo: ""
 only_build_toc_files: true
-# notebooks/*.ipynb are the copies the launch buttons open (`make notebooks`), not sources.
+# notebooks/*.ipynb and book/*.ipynb are the copies the launch buttons open (`make
+# notebooks`), not sources.
 exclude_patterns: [".*", "**/.*", "_build", "lib", "tests", "data", "README.md", "notebooks/exercises",
-                   "notebooks/*.ipynb"]
+                   "notebooks/*.ipynb", "book/*.ipynb"]
 
 execute:
   # Every chapter runs on every build: the book is a test.
