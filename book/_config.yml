@@ -5,7 +5,10 @@ author: "The indoorloc authors, after J. Zhou (2011)"
 copyright: "2026"
 logo: ""
 only_build_toc_files: true
-exclude_patterns: [".*", "**/.*", "_build", "lib", "tests", "data", "README.md", "notebooks/exercises"]
+# notebooks/*.ipynb and book/*.ipynb are the copies the launch buttons open (`make
+# notebooks`), not sources.
+exclude_patterns: [".*", "**/.*", "_build", "lib", "tests", "data", "README.md", "notebooks/exercises",
+                   "notebooks/*.ipynb", "book/*.ipynb"]
 
 execute:
   # Every chapter runs on every build: the book is a test.
@@ -22,8 +25,10 @@ bibtex_bibfiles:
 
 # Launch buttons (Binder, Colab, JupyterHub) need the public repository's address:
 # set repository.url to where this book is published (a fork works too). Binder builds
-# from .binder/ (the pinned environment.txt); Colab opens the .ipynb copies that
-# `make notebooks` writes, so publish those on the branch Colab reads.
+# from .binder/ (the pinned environment.txt). Colab cannot run a MyST .md file: the theme
+# links a page's .ipynb instead when one sits beside its source at build time, so
+# `make book` writes those copies first (`make notebooks`); publish them on the branch
+# Colab and Binder read.
 repository:
   url: https://github.com/indoorloc/indoorloc
   path_to_book: ""
@@ -47,6 +52,10 @@ latex:
 sphinx:
   extra_extensions:
     - sphinx_exercise
+  # book/_ext/indoorloc_book.py: each page's scripts listed once (a Sphinx 7 bug doubled
+  # sphinx-thebe's and the browser logged an error on every page).
+  local_extensions:
+    indoorloc_book: _ext
   config:
     # MathJax 3 comes from the npm registry at build time (`make book`) and is served
     # from the site itself, so math renders with no network.
