@@ -38,10 +38,17 @@ CONVERTED_PAGES = (
     "notebooks/simulated_lab",
     "notebooks/speed_estimation",
     "notebooks/calibration",
+    "notebooks/filtering",
     "notebooks/gyrodometry",
+    "notebooks/northstar_fusion",
+    "notebooks/consistent_filter",
+    "notebooks/navigation",
+    "notebooks/experiments",
+    "notebooks/reproduction",
+    "notebooks/real_robots",
 )
-"""Pages whose figures are all numbered and captioned and whose visible code is short.
-The one list to extend as the other chapters are converted (at the end: every page)."""
+"""Pages whose figures are all numbered and captioned and whose visible code is short:
+every chapter."""
 
 MAX_VISIBLE_CELL_LINES = 15
 
