@@ -99,7 +99,8 @@ def test_the_odometry_delay_equals_replaying_the_shifted_log():
     )
     shifted = Log(log.meta, {**streams, "odometry": odometry.assign(t=odometry["t"] + 0.2)})
     meta = with_sample_rates(raw)  # as make() gives every estimator: stated noise per sample
-    rec = Recommended(raw.robot, meta, RecommendedParams(filter=EKFParams()), raw.landmarks)
+    off = HealthParams(prob=1.0)  # the monitor never acts: this checks the delay line alone
+    rec = Recommended(raw.robot, meta, RecommendedParams(EKFParams(), off), raw.landmarks)
     a = fusion.localize(raw, rec)
     b = fusion.localize(shifted, fusion.make("ekf", shifted))
     both = a.merge(b, on="t", suffixes=("_a", "_b"))
