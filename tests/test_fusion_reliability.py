@@ -49,7 +49,7 @@ def test_P_stays_spd_over_a_million_random_steps(seed, log_r_scale, outage_steps
     for k in range(steps):
         dt = float(rng.uniform(1e-4, 0.5))
         ekf.predict(
-            dt, rng.normal(0, 0.5, M), rng.normal(0, 1, M), bool(k % 3), rng.random(M) < 0.1
+            dt, dt * rng.normal(0, 0.5, M), rng.normal(0, 1, M), bool(k % 3), rng.random(M) < 0.1
         )
         u = rng.random()
         if k in outage or u < 0.5:

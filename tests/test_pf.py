@@ -110,10 +110,12 @@ def test_the_logs_calibration_corrects_the_motion_as_in_the_ekf():
     b = pf.robot.wheelbase_m
     pf.on_odometry(0.1, {"v": 0.2, "omega": 0.4})
     vl, vr = 0.9 * (0.2 - 0.2 * b), 0.95 * (0.2 + 0.2 * b)
-    assert pf._v == pytest.approx(0.5 * (vl + vr), rel=1e-12)
-    assert pf._w_wheels == pytest.approx((vr - vl) / (1.05 * b), rel=1e-12)
-    pf.on_wheels(0.2, {"v_left": 0.2 - 0.2 * b, "v_right": 0.2 + 0.2 * b})
-    assert pf._v == pytest.approx(0.5 * (vl + vr), rel=1e-12)
+    assert pf.motion.v_m_s == pytest.approx(0.5 * (vl + vr), rel=1e-12)
+    assert pf.motion.w_rad_s == pytest.approx((vr - vl) / (1.05 * b), rel=1e-12)
+    by_wheels = ParticleFilter(meta=meta, params=PFParams(n_particles=10, uniform_start=False))
+    by_wheels.start(0.0, np.zeros(3))
+    by_wheels.on_wheels(0.1, {"v_left": 0.2 - 0.2 * b, "v_right": 0.2 + 0.2 * b})
+    assert by_wheels.motion.v_m_s == pytest.approx(0.5 * (vl + vr), rel=1e-12)
     assert pf.calibration["gyro_bias_rad_s"] == pytest.approx(0.01 / 1.02)
     bare = ParticleFilter(meta={}, params=PFParams(n_particles=10))
     assert bare.calibration["gyro_bias_rad_s"] == PFParams().gyro_bias_rad_s

@@ -35,6 +35,7 @@ from ..robot import PIONEER_3DX, DiffDriveParams
 __all__ = [
     "COV_COLUMNS",
     "LATE_TOLERANCE_S",
+    "MOTION",
     "Estimator",
     "estimate_frame",
     "localize",
@@ -50,6 +51,9 @@ __all__ = [
 LATE_TOLERANCE_S = 1e-9
 """A message this much older than the last one processed counts as late."""
 
+MOTION = ("wheels", "odometry")
+"""A :attr:`Estimator.requires_streams` group: the robot's own motion, either stream."""
+
 COV_COLUMNS = ("cov_xx", "cov_xy", "cov_xt", "cov_yy", "cov_yt", "cov_tt")
 
 
@@ -64,6 +68,9 @@ class Estimator(ABC):
     name: ClassVar[str] = "estimator"
     stream_order: ClassVar[tuple[str, ...] | None] = None
     """Order of streams for messages with equal time stamps (None: the log's order)."""
+    requires_streams: ClassVar[tuple[tuple[str, ...], ...]] = ()
+    """Streams the method cannot run without, as groups of alternatives: the log must
+    hold one stream of every group (:func:`make` checks, naming the missing one)."""
 
     def __init__(self, robot: DiffDriveParams | None = None, meta: dict | None = None):
         self.robot = robot or PIONEER_3DX
@@ -162,6 +169,8 @@ def make(name: str, log: Log | None = None, **kwargs) -> Estimator:
         cls = _METHODS[name]
     except KeyError:
         raise KeyError(f"no method {name!r}; known: {', '.join(method_names())}") from None
+    if log is not None:
+        _check_streams(name, cls.requires_streams, log)
     robot = (log.robot if log is not None else None) or PIONEER_3DX
     if log is not None and log.landmarks is not None and getattr(cls, "uses_landmark_map", False):
         kwargs.setdefault("landmarks", log.landmarks)  # landmarks.csv: the map, not a stream
@@ -169,6 +178,14 @@ def make(name: str, log: Log | None = None, **kwargs) -> Estimator:
     if log is not None:
         est.streams_available = frozenset(log.streams)
     return est
+
+
+def _check_streams(name: str, groups, log: Log) -> None:
+    for group in groups:
+        if not any(s in log.streams for s in group):
+            files = " or ".join(STREAMS[s].file for s in group)
+            where = f"{log.path}: " if getattr(log, "path", None) else ""
+            raise ValueError(f"{where}method {name!r} needs {files}, which the log lacks")
 
 
 def sensor_mount(meta: dict, *names: str) -> np.ndarray:

@@ -25,6 +25,7 @@ from ..logs import Log
 from ..robot import PIONEER_3DX, DiffDriveParams
 from .base import start_pose
 from .ekf import EKFParams, _calibration, _chi2_gates, sensor_mount, sensor_param
+from .motion_input import MotionInput
 
 __all__ = ["BatchEKF", "run_logs"]
 
@@ -63,16 +64,16 @@ class BatchEKF:
         self.accepted = np.zeros(self.M, dtype=int)
         self.rejected = np.zeros(self.M, dtype=int)
 
-    def predict(self, dt: float, v, w, gyro: bool, stationary) -> None:
+    def predict(self, dt: float, d_travel_m, w, gyro: bool, stationary) -> None:
         """One mid-point step of length ``dt`` for every filter (EKF._predict, vectorised).
 
-        ``v`` forward speed (M,); ``w`` the raw gyro rate when ``gyro`` else the wheels'
-        yaw rate (M,); ``stationary`` (M,) bool: no turn, no heading noise.
+        ``d_travel_m`` the step's travel (M,); ``w`` the raw gyro rate when ``gyro`` else
+        the wheels' yaw rate (M,); ``stationary`` (M,) bool: no turn, no heading noise.
         """
         p = self.params
         x, P = self.x, self.P
         moving = ~np.asarray(stationary, dtype=bool)
-        dP = np.asarray(v, dtype=float) * dt
+        dP = np.broadcast_to(np.asarray(d_travel_m, dtype=float), (self.M,))
         if gyro:
             dth = np.where(moving, (w - x[:, 3]) * dt, 0.0)
             f23 = np.where(moving, -dt, 0.0)
@@ -227,6 +228,7 @@ def run_logs(
     ekf.x[:, 3] = cal["gyro_bias_rad_s"]
     wh = lg0.wheels
     arrays = {}
+    ticks = False
     if wh is not None:
         ticks = "ticks_left" in wh
         arrays["wheels"] = _stack(
@@ -245,62 +247,48 @@ def run_logs(
     which = np.concatenate([np.full(len(lg0.streams[s]), i) for i, s in enumerate(order)])
     row = np.concatenate([np.arange(len(lg0.streams[s])) for s in order])
     sched = np.lexsort((row, which, times))
-    M = ekf.M
-    v = np.zeros(M)
-    w_wheels = np.zeros(M)
-    stationary = np.zeros(M, dtype=bool)
+    motion = MotionInput(
+        robot, cal["table"], frozenset(arrays), params.wheel_timeout_s, params.stationary_speed_m_s
+    )
+    motion.reset(t0)
     w_gyro = None
     t_gyro = -math.inf
-    t_pred = t0
-    prev_ticks, t_wheels = None, None
     out_t, out_x, out_P = [], [], []
     steps = 0
-    tol = params.stationary_speed_m_s
+    cols = {"wheels": ("ticks_left", "ticks_right") if ticks else ("v_left", "v_right")}
+    cols["odometry"] = ("v", "omega")
 
     def advance(t):
-        nonlocal t_pred
-        dt = t - t_pred
-        if dt <= 0.0:
+        step = motion.step(t)
+        if step is None:
             return
-        t_pred = t
+        dt, dP, w_wheels, _, still = step
+        still = np.broadcast_to(still, (ekf.M,))
         if w_gyro is not None and t - t_gyro <= params.gyro_timeout_s:
-            ekf.predict(dt, v, w_gyro, True, stationary)
+            ekf.predict(dt, dP, w_gyro, True, still)
         else:
-            ekf.predict(dt, v, w_wheels, False, stationary)
+            ekf.predict(dt, dP, np.broadcast_to(w_wheels, (ekf.M,)), False, still)
 
     for k in sched:
         stream, i, t = order[which[k]], row[k], float(times[k])
         a = arrays[stream]
-        if stream == "wheels":
-            if ticks:
-                cur = a[:, i]
-                if prev_ticks is None or t <= t_wheels:
-                    prev_ticks, t_wheels = cur, t
-                    continue
-                dt = t - t_wheels
-                vl = (cur[:, 0] - prev_ticks[:, 0]) * robot.metres_per_tick_left / dt
-                vr = (cur[:, 1] - prev_ticks[:, 1]) * robot.metres_per_tick_right / dt
-                stationary = (cur[:, 0] == prev_ticks[:, 0]) & (cur[:, 1] == prev_ticks[:, 1])
-                prev_ticks, t_wheels = cur, t
-            else:
-                vl, vr = a[:, i, 0], a[:, i, 1]
-                stationary = (np.abs(vl) < tol) & (np.abs(vr) < tol)
-            vl, vr = vl * cal["c_left"], vr * cal["c_right"]
-            v, w_wheels = 0.5 * (vl + vr), (vr - vl) / cal["wheelbase_m"]
-            advance(t)
-        elif stream == "odometry":
-            v, w_wheels = a[:, i, 0], a[:, i, 1] / cal["epsilon"]
-            stationary = (np.abs(v) < tol) & (np.abs(w_wheels * robot.wheelbase_m) < tol)
+        if stream in ("wheels", "odometry"):
+            data = dict(zip(cols[stream], a[:, i].T, strict=True))
+            if getattr(motion, stream)(t, data) is None:
+                continue  # the first count is only a reference
             advance(t)
         elif stream == "gyro":
             advance(t)
             w_gyro, t_gyro = a[:, i], t
-            if stationary.any():
-                ekf.zero_rate_update(w_gyro, stationary)
+            still = np.broadcast_to(motion.is_still(t), (ekf.M,))
+            if still.any():
+                ekf.zero_rate_update(w_gyro, still)
         else:
             advance(t)
+            if motion.stale:  # as EKF._fix_due: no fix on a pose not predicted to it
+                continue
             ekf.beacon_update(a[:, i, :3], a[:, i, 3:] if a.shape[2] > 3 else None)
-        steps += M
+        steps += ekf.M
         if not history:
             continue
         if out_t and out_t[-1] == t:

@@ -64,9 +64,10 @@ import pandas as pd
 from filterpy.kalman import ExtendedKalmanFilter
 from scipy.stats import chi2
 
-from ..estimators.odometry import wheel_velocities
 from ..geometry import angle_diff, wrap_angle
-from .base import Estimator, register_method
+from .base import MOTION, Estimator, register_method
+from .motion_input import STATIONARY_SPEED_M_S, WHEEL_TIMEOUT_S, MotionInput
+from .odometry import Calibration
 
 __all__ = [
     "EKF",
@@ -183,7 +184,11 @@ class EKFParams:
     update's measurement noise."""
     gyro_timeout_s: float = 0.5
     """Use the wheels' yaw rate when the last gyro sample is older than this."""
-    stationary_speed_m_s: float = 1e-3
+    wheel_timeout_s: float = WHEEL_TIMEOUT_S
+    """Hold the last wheel/odometry sample's speeds this long at most; past it the robot
+    moves no further until the next sample, which then brings the gap's whole travel
+    (:class:`~indoorloc.fusion.motion_input.MotionInput`)."""
+    stationary_speed_m_s: float = STATIONARY_SPEED_M_S
     """Both wheels slower than this (or no tick) counts as standing still."""
     initial_xy_std_m: float = 0.02
     """Start pose is the surveyed home (thesis Sec. 4.9.3): 2 cm."""
@@ -325,19 +330,32 @@ def process_noise(p: EKFParams, x, x_new, dt: float, dP: float, q_th: float, g_t
 def _calibration(meta: dict, robot) -> dict:
     """The log's ``[calibration]`` table (thesis Sec. 4.2-4.3, UMBmark) with defaults.
 
-    Wheel travel scales by c_left / c_right, the wheelbase by epsilon (Eq. 8); the gyro
-    is divided by its scale, so the bias state starts from bias / scale (Eq. 10).
+    Wheel travel scales by c_left / c_right, the wheelbase by epsilon (Eq. 8), in the
+    motion input; the gyro is divided by its scale, so the bias state starts from
+    bias / scale (Eq. 10). ``table`` is the :class:`~indoorloc.fusion.odometry.Calibration`
+    the motion input reads.
     """
-    cal = (meta or {}).get("calibration", {})
-    scale = float(cal.get("gyro_scale", 1.0))
+    cal = Calibration.from_meta(meta)
     return {
-        "c_left": float(cal.get("c_left", 1.0)),
-        "c_right": float(cal.get("c_right", 1.0)),
-        "epsilon": float(cal.get("epsilon", 1.0)),
-        "wheelbase_m": robot.wheelbase_m * float(cal.get("epsilon", 1.0)),
-        "gyro_scale": scale,
-        "gyro_bias_rad_s": float(cal.get("gyro_bias_rad_s", 0.0)) / scale,
+        "table": cal,
+        "c_left": cal.c_left,
+        "c_right": cal.c_right,
+        "epsilon": cal.epsilon,
+        "wheelbase_m": robot.wheelbase_m * cal.epsilon,
+        "gyro_scale": cal.gyro_scale,
+        "gyro_bias_rad_s": cal.gyro_bias_rad_s / cal.gyro_scale,
     }
+
+
+def motion_input(est, params: EKFParams) -> MotionInput:
+    """The motion input of a filter ``est`` (robot, calibration, streams) at ``params``."""
+    return MotionInput(
+        est.robot,
+        est.calibration["table"],
+        est.streams_available,
+        params.wheel_timeout_s,
+        params.stationary_speed_m_s,
+    )
 
 
 _UPPER = np.array([0, 1, 2, 3, 5, 6, 7, 10, 11, 15])
@@ -395,6 +413,7 @@ class EKF(Estimator):
     """
 
     n_state = 4
+    requires_streams = (MOTION,)
     uses_landmark_map = True
     """:func:`~indoorloc.fusion.base.make` passes a log's landmarks.csv as ``landmarks``."""
     stream_order = ("odometry", "wheels", "gyro", "beacon", "landmark_obs")
@@ -445,18 +464,15 @@ class EKF(Estimator):
         self._set_P(P)
         self.t_s = float(t_s)
         self._t_pred = float(t_s)
-        self._v = 0.0
-        self._w_wheels = 0.0
-        self._stationary = False
+        self.motion = motion_input(self, p)
+        self.motion.reset(self.t_s)
         self._w_gyro: float | None = None
         self._t_gyro = -math.inf
-        self._t_wheels: float | None = None
-        self._ticks: tuple[float, float] | None = None
         self._rejects = 0
         self._travel_m = 0.0  # wheels' mean absolute travel since start (min_fix_travel_m)
-        self._abs_speed = 0.0
         self._travel_at_fix: float | None = None
         self.fixes_skipped = 0
+        self.fixes_stale = 0
         # dead-reckoned track (t, x, y, theta) for delayed fixes; kept only with a latency
         self._odo = [float(t_s), x, y, _wrap(th)]
         self._track: deque | None = (
@@ -495,66 +511,39 @@ class EKF(Estimator):
 
     # --- motion ------------------------------------------------------------------------
     def on_odometry(self, t_s: float, d: dict):
-        # Like wheel speeds: the sample stands for the interval it ends. The robot
-        # computed v and omega with its nominal wheels: back to wheel speeds for the
-        # calibration's wheel scales (as MotionSource.odometry does), then Eq. 8.
-        cal = self.calibration
-        vl, vr = wheel_velocities(float(d["v"]), float(d["omega"]), self.robot.wheelbase_m)
-        vl, vr = vl * cal["c_left"], vr * cal["c_right"]
-        self._v = 0.5 * (vl + vr)
-        self._w_wheels = (vr - vl) / cal["wheelbase_m"]
-        s = self.params.stationary_speed_m_s
-        self._stationary = abs(self._v) < s and abs(self._w_wheels * self.robot.wheelbase_m) < s
-        self._abs_speed = 0.5 * (abs(vl) + abs(vr))
+        if self.motion.odometry(t_s, d) is None:
+            return False
         self._advance(t_s)
 
     def on_wheels(self, t_s: float, d: dict):
-        r, cal = self.robot, self.calibration
-        if "ticks_left" in d:
-            tl, tr = float(d["ticks_left"]), float(d["ticks_right"])
-            prev, t_prev = self._ticks, self._t_wheels
-            self._ticks, self._t_wheels = (tl, tr), t_s
-            if prev is None or t_s <= t_prev:
-                return False  # the first count is only a reference
-            dt = t_s - t_prev
-            vl = (tl - prev[0]) * r.metres_per_tick_left / dt
-            vr = (tr - prev[1]) * r.metres_per_tick_right / dt
-            still = tl == prev[0] and tr == prev[1]
-        else:
-            vl, vr = float(d["v_left"]), float(d["v_right"])
-            s = self.params.stationary_speed_m_s
-            still = abs(vl) < s and abs(vr) < s
-        vl, vr = vl * cal["c_left"], vr * cal["c_right"]
-        # Counts are the travel of the interval just ended: apply them to it (Eq. 1-2).
-        self._v = 0.5 * (vl + vr)
-        self._w_wheels = (vr - vl) / cal["wheelbase_m"]
-        self._abs_speed = 0.5 * (abs(vl) + abs(vr))
-        self._stationary = still
+        # the counts are the travel of the interval just ended: the step to t_s closes it
+        if self.motion.wheels(t_s, d) is None:
+            return False  # the first count is only a reference
         self._advance(t_s)
 
     def on_gyro(self, t_s: float, d: dict):
         self._advance(t_s)
         w = float(d["omega_z"]) / self.calibration["gyro_scale"]
         self._w_gyro, self._t_gyro = w, t_s
-        if self._stationary:
+        if self.motion.is_still(t_s):
             self._zero_rate_update(t_s, w)
 
     def _advance(self, t_s: float) -> None:
         """Predict from the last prediction time to ``t_s`` with the held inputs."""
-        dt = t_s - self._t_pred
-        if dt <= 0.0:
+        step = self.motion.step(t_s)
+        if step is None:
             return
         self._t_pred = t_s
+        dt, dP, w_wheels, travel_m, still = step
         p = self.params
-        dP = self._v * dt
-        self._travel_m += self._abs_speed * dt
-        if self._stationary:  # no wheel motion: no turn (the zero-rate update's premise)
+        self._travel_m += travel_m
+        if still:  # no wheel motion: no turn (the zero-rate update's premise)
             gyro, w, q_th = False, 0.0, 0.0
         elif self._w_gyro is not None and t_s - self._t_gyro <= p.gyro_timeout_s:
             gyro, w = True, self._w_gyro
             q_th = (p.gyro_rate_var_rad2_s + p.gyro_scale_var_per_rad * abs(w - self._x[3])) * dt
         else:
-            gyro, w = False, self._w_wheels
+            gyro, w = False, w_wheels
             q_th = p.wheel_heading_var_rad2_per_m * abs(dP) + (
                 p.wheel_heading_var_rad2_per_rad * abs(w * dt)
             )
@@ -644,7 +633,12 @@ class EKF(Estimator):
 
     # --- absolute updates ----------------------------------------------------------------
     def _fix_due(self) -> bool:
-        """Whether :attr:`EKFParams.min_fix_travel_m` lets the next beacon fix in."""
+        """Whether the next beacon fix is applied: not while the motion input is stale
+        (:attr:`~indoorloc.fusion.motion_input.MotionInput.stale`, counted in
+        :attr:`fixes_stale`), and only as :attr:`EKFParams.min_fix_travel_m` lets it in."""
+        if self.motion.stale:
+            self.fixes_stale += 1
+            return False
         last = self._travel_at_fix
         if last is None or self._rejects or self._travel_m - last >= self.params.min_fix_travel_m:
             return True
@@ -658,12 +652,7 @@ class EKF(Estimator):
         p = self.params
         (px, py, pth), H = beacon_model(self._x, self.beacon_mount)
         px, py, pth, H = self._beacon_errors(px, py, pth, H)
-        if "var_x" in d:
-            R = _diag3(float(d["var_x"]), float(d["var_y"]), float(d["var_theta"]))
-        else:
-            sxy, sth = p.beacon.std(px, py)
-            R = _diag3(sxy * sxy, sxy * sxy, sth * sth)
-        R = R * p.fix_var_factor
+        R = self._beacon_R(d, px, py)
         zx, zy, dth = self._delayed_fix_shift(t_s, float(d["x"]), float(d["y"]), pth)
         r_th, ambiguous = self._heading_residual(float(d["theta"]), pth - dth, R[2, 2])
         if ambiguous or not p.use_beacon_heading:
@@ -671,6 +660,42 @@ class EKF(Estimator):
         else:
             ok = self._update(t_s, "beacon", np.array([zx - px, zy - py, r_th]), H, R)
         return self._fix_outcome(ok, zx, zy, float(d["theta"]), R)
+
+    def _beacon_R(self, d: dict, px: float, py: float) -> np.ndarray:
+        """R (3, 3) of a beacon fix: the log's ``var_*`` columns, else :class:`BeaconNoise`
+        at the predicted sensor position (px, py); times ``fix_var_factor``."""
+        p = self.params
+        if "var_x" in d:
+            R = _diag3(float(d["var_x"]), float(d["var_y"]), float(d["var_theta"]))
+        else:
+            sxy, sth = p.beacon.std(px, py)
+            R = _diag3(sxy * sxy, sxy * sxy, sth * sth)
+        return R * p.fix_var_factor
+
+    def _landmark_R(self, range_m: float) -> np.ndarray:
+        """R (2, 2) of a landmark's range and bearing, times ``fix_var_factor``."""
+        p = self.params
+        sr = max(p.landmark_range_std_m, p.landmark_range_rel * range_m)
+        return p.fix_var_factor * np.array([[sr * sr, 0.0], [0.0, p.landmark_bearing_std_rad**2]])
+
+    def _landmark_seen(self, t_s: float, d: dict):
+        """The mapped position of the landmark a sighting names, advanced to ``t_s``;
+        None (with a warning) when the map lacks it, while the motion input is stale,
+        or when the sensor sits on it, where its bearing is undefined."""
+        lm = self.landmarks.get(int(d["landmark_id"]))
+        if lm is None:
+            warnings.warn(
+                f"{self.name}: landmark {int(d['landmark_id'])} at t={t_s!r} is not in the map",
+                RuntimeWarning,
+                stacklevel=4,
+            )
+            return None
+        self._advance(t_s)
+        if self.motion.stale:
+            self.fixes_stale += 1
+            return None
+        (sx, sy, _), _ = beacon_model(self._x, self.landmark_mount)
+        return None if math.hypot(lm[0] - sx, lm[1] - sy) < 1e-3 else lm
 
     def _fix_outcome(self, ok: bool, zx: float, zy: float, z_th: float, R) -> bool:
         """Book-keeping after a beacon update: the run of gated-out fixes (a reset to
@@ -758,22 +783,11 @@ class EKF(Estimator):
         self.resets += 1
 
     def on_landmark_obs(self, t_s: float, d: dict):
-        lm = self.landmarks.get(int(d["landmark_id"]))
+        lm = self._landmark_seen(t_s, d)
         if lm is None:
-            warnings.warn(
-                f"{self.name}: landmark {int(d['landmark_id'])} at t={t_s!r} is not in the map",
-                RuntimeWarning,
-                stacklevel=3,
-            )
             return False
-        self._advance(t_s)
-        p = self.params
-        (sx, sy, _), _ = beacon_model(self._x, self.landmark_mount)
-        if math.hypot(lm[0] - sx, lm[1] - sy) < 1e-3:
-            return False  # on the landmark: its bearing is undefined
         (r, bearing), H = self._landmark_prediction(lm)
-        sr = max(p.landmark_range_std_m, p.landmark_range_rel * float(d["range"]))
-        R = p.fix_var_factor * np.array([[sr * sr, 0.0], [0.0, p.landmark_bearing_std_rad**2]])
+        R = self._landmark_R(float(d["range"]))
         innov = np.array([float(d["range"]) - r, _wrap(float(d["bearing"]) - bearing)])
         return self._update(t_s, "landmark_obs", innov, H, R)
 

@@ -44,7 +44,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.linalg import solve_discrete_are
 
-from .base import Estimator, register_method
+from .base import MOTION, Estimator, register_method
 from .odometry import Calibration, MotionSource, arc_step
 
 __all__ = [
@@ -169,6 +169,23 @@ class ThesisRateFilter:
         v_l, v_r, yaw = self.x * self._scale
         return 0.5 * (v_l + v_r), yaw
 
+    def restart(self, v_left_m_s: float, v_right_m_s: float, yaw_rate_rad_s: float | None):
+        """A cycle after a gap in the wheel stream: the rates before it predict nothing.
+
+        The filter's prediction (Eq. 21) holds the speeds of one cycle for the next, with
+        Q for one cycle's change; across a gap the robot may have stopped or started, so
+        the state restarts from this cycle's measurement (without a gyro sample, the yaw
+        rate by Eq. 8), with P = R. Returns (V_S m/s, yaw rad/s) as :meth:`step`.
+        """
+        u = self.params.speed_unit_m_s
+        yaw = yaw_rate_rad_s
+        if yaw is None:
+            yaw = self.A[2, 0] * v_left_m_s / u + self.A[2, 1] * v_right_m_s / u
+        self.x = np.array([v_left_m_s / u, v_right_m_s / u, yaw])
+        self.P = self.R.copy()
+        self.K = np.eye(3)
+        return 0.5 * (v_left_m_s + v_right_m_s), yaw
+
 
 def steady_state_gain(wheelbase_eff_m: float, params: ThesisKFParams = ThesisKFParams()):
     """Gain K and prior covariance P^- the thesis's filter settles to (all three sensors).
@@ -186,6 +203,7 @@ class _GyroMethod(Estimator):
     """Common plumbing: calibrated motion, calibrated gyro averaged per cycle, a pose."""
 
     stream_order = ("gyro",)
+    requires_streams = (MOTION, ("gyro",))
 
     def __init__(self, robot=None, meta=None, calibration: Calibration | None = None):
         super().__init__(robot, meta)
@@ -211,6 +229,11 @@ class _GyroMethod(Estimator):
     def on_gyro(self, t_s, data):
         self.gyro.add(t_s, data["omega_z"])
         return True
+
+    def _motion_current(self, t_s: float) -> bool:
+        """Whether the pose (moved at each wheel sample) is recent enough at ``t_s`` for
+        a fix to correct it: within the motion input's ``wheel_timeout_s``."""
+        return t_s - self.motion.t_sample_s <= self.motion.wheel_timeout_s
 
     def on_wheels(self, t_s, data):
         return self._cycle(t_s, self.motion.wheels(t_s, data))
@@ -248,7 +271,8 @@ class Gyrodometry(_GyroMethod):
         self.kf = ThesisRateFilter(self.motion.wheelbase_m, self.kf_params)
 
     def rates(self, t_s, dt, du_l, du_r, gyro_rate):
-        v_s, yaw = self.kf.step(du_l / dt, du_r / dt, gyro_rate)
+        stale = dt > self.motion.wheel_timeout_s  # a gap in the wheel stream
+        v_s, yaw = (self.kf.restart if stale else self.kf.step)(du_l / dt, du_r / dt, gyro_rate)
         return v_s * dt, yaw * dt
 
 

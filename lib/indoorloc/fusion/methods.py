@@ -30,7 +30,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..geometry import wrap_angle
-from .base import register_method, sensor_mount
+from .base import MOTION, register_method, sensor_mount
 from .gyrodometry import Gyrodometry
 from .northstar import BEACON_SENSOR_NAMES, THESIS_WINDOW_N, Northstar
 
@@ -72,6 +72,8 @@ class Method1(_HomeRadius, Gyrodometry):
     home_xy_m : (2,) or None
         Home position (None: the start pose's).
     """
+
+    requires_streams = (MOTION, ("gyro",), ("beacon",))
 
     def __init__(
         self,
@@ -120,7 +122,7 @@ class Method1(_HomeRadius, Gyrodometry):
 
     def on_beacon(self, t_s, data):
         self.northstar.on_beacon(t_s, data)
-        if self.reseed and self.inside:
+        if self.reseed and self.inside and self._motion_current(t_s):
             self.set_pose(self.northstar.pose)
         self._track(t_s)
         return True
@@ -157,6 +159,8 @@ class Method2(_HomeRadius, Gyrodometry):
     home_xy_m : (2,) or None
         Home position (None: the start pose's).
     """
+
+    requires_streams = (MOTION, ("gyro",), ("beacon",))
 
     def __init__(
         self,
@@ -203,6 +207,8 @@ class Method2(_HomeRadius, Gyrodometry):
         """Correct x, y with a fix inside the radius; its heading is not used (Fig. 30)."""
         if self.distance_from_home_m(self._pose) > self.params.radius_m:
             return False
+        if not self._motion_current(t_s):
+            return False  # the pose is the last wheel sample's
         mx, my, _ = self.mount
         th = self._pose[2]
         c, s = math.cos(th), math.sin(th)

@@ -41,6 +41,8 @@ class Northstar(Estimator):
         Fixes per average (1: every raw fix).
     """
 
+    requires_streams = (("beacon",),)
+
     def __init__(self, robot=None, meta=None, window_n: int = THESIS_WINDOW_N):
         super().__init__(robot, meta)
         if int(window_n) != window_n or window_n < 1:

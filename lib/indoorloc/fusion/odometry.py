@@ -6,10 +6,9 @@ stream, the robot's own body velocity (``odometry.csv``: v, omega). ``odometry``
 the nominal robot of ``meta.toml [robot]``; ``calibrated_odometry`` also applies the
 corrections of ``meta.toml [calibration]`` (:class:`Calibration`).
 
-Sampling convention: a wheel-speed or body-velocity sample at ``t_k`` is the mean over
-the interval ``(t_{k-1}, t_k]`` that ends at it (what a speed from encoder counts is);
-the first interval starts at the start time. Cumulative ticks need a previous count, so
-the first ticks sample only sets the reference. Each interval is integrated as the
+Ticks become travel in :class:`~indoorloc.fusion.motion_input.MotionInput` (its
+docstring gives the sampling convention: a sample is the mean over the interval that
+ends at it; a gap's counts span the gap). Each interval is integrated as the
 circular arc of constant travel and turn (``"exact"`` in
 :mod:`indoorloc.estimators.odometry`), so dead reckoning on noiseless data that holds
 its speeds over each interval is exact.
@@ -24,10 +23,9 @@ from typing import ClassVar
 
 import numpy as np
 
-from ..estimators.odometry import wheel_velocities
 from ..geometry import wrap_angle
-from ..robot import DiffDriveParams
-from .base import Estimator, register_method
+from .base import MOTION, Estimator, register_method
+from .motion_input import MotionInput
 
 __all__ = ["CalibratedOdometry", "Calibration", "MotionSource", "Odometry", "arc_step"]
 
@@ -93,6 +91,9 @@ class Calibration:
 
 IDENTITY = Calibration()
 
+MotionSource = MotionInput
+"""The motion input's former name (:class:`~indoorloc.fusion.motion_input.MotionInput`)."""
+
 
 def arc_step(x: float, y: float, theta: float, d_travel_m: float, d_theta_rad: float):
     """One step along the arc of constant travel and turn (Eq. 3-7, ``"exact"``).
@@ -110,102 +111,22 @@ def arc_step(x: float, y: float, theta: float, d_travel_m: float, d_theta_rad: f
     )
 
 
-class MotionSource:
-    """Turns ``wheels`` or ``odometry`` messages into wheel travel per interval.
-
-    Only one motion stream is used: ``wheels`` when the log has it (``available``),
-    otherwise whichever of the two arrives first. Travel is corrected by ``c_left`` and
-    ``c_right`` of ``calibration``; the yaw needs ``epsilon``, applied by the caller
-    through :meth:`turn`.
-    """
-
-    def __init__(
-        self,
-        robot: DiffDriveParams,
-        calibration: Calibration = IDENTITY,
-        available: frozenset[str] | None = None,
-    ):
-        self.robot = robot
-        self.calibration = calibration
-        self.stream: str | None = "wheels" if available and "wheels" in available else None
-        self._t_prev: float | None = None
-        self._ticks_prev: tuple[float, float] | None = None
-
-    @property
-    def wheelbase_m(self) -> float:
-        """Effective wheelbase D epsilon of Eq. 8."""
-        return self.robot.wheelbase_m * self.calibration.epsilon
-
-    def reset(self, t_s: float) -> None:
-        self._t_prev = t_s
-        self._ticks_prev = None
-
-    def _claim(self, stream: str) -> bool:
-        if self.stream is None:
-            self.stream = stream
-        return self.stream == stream
-
-    def wheels(self, t_s: float, data: dict):
-        """``(dt_s, du_left_m, du_right_m)`` for the interval ending at ``t_s``, or None."""
-        if not self._claim("wheels"):
-            return None
-        if "ticks_left" in data and "ticks_right" in data:
-            ticks = (float(data["ticks_left"]), float(data["ticks_right"]))
-            prev, self._ticks_prev = self._ticks_prev, ticks
-            dt = t_s - self._t_prev
-            self._t_prev = t_s
-            if prev is None:
-                return None
-            du_l = (ticks[0] - prev[0]) * self.robot.metres_per_tick_left
-            du_r = (ticks[1] - prev[1]) * self.robot.metres_per_tick_right
-        elif "v_left" in data and "v_right" in data:
-            dt = t_s - self._t_prev
-            self._t_prev = t_s
-            du_l, du_r = data["v_left"] * dt, data["v_right"] * dt
-        else:
-            raise ValueError(
-                "wheels.csv: needs ticks_left and ticks_right, or v_left and v_right; "
-                f"found {', '.join(k for k in data if k != 't')}"
-            )
-        return dt, du_l * self.calibration.c_left, du_r * self.calibration.c_right
-
-    def odometry(self, t_s: float, data: dict):
-        """As :meth:`wheels`, from body velocity: the robot's own wheel speeds recovered.
-
-        The robot computed ``omega`` with its nominal wheelbase, so that is the one
-        used to split ``v`` back into wheel speeds before the corrections apply.
-        """
-        if not self._claim("odometry"):
-            return None
-        dt = t_s - self._t_prev
-        self._t_prev = t_s
-        v_l, v_r = wheel_velocities(data["v"], data["omega"], self.robot.wheelbase_m)
-        return dt, v_l * dt * self.calibration.c_left, v_r * dt * self.calibration.c_right
-
-    def travel(self, du_left_m: float, du_right_m: float) -> float:
-        """Eq. 2: travel of the axle centre."""
-        return 0.5 * (du_left_m + du_right_m)
-
-    def turn(self, du_left_m: float, du_right_m: float) -> float:
-        """Eq. 2 with Eq. 8: turn of the axle centre."""
-        return (du_right_m - du_left_m) / self.wheelbase_m
-
-
 class _DeadReckoning(Estimator):
     calibrated: ClassVar[bool] = False
+    requires_streams = (MOTION,)
 
     def __init__(self, robot=None, meta=None, calibration: Calibration | None = None):
         super().__init__(robot, meta)
         if calibration is None:
             calibration = Calibration.from_meta(self.meta) if self.calibrated else IDENTITY
         self.calibration = calibration
-        self.motion: MotionSource | None = None
+        self.motion: MotionInput | None = None
         self._pose = np.zeros(3)
 
     def start(self, t_s, pose0, cov0=None):
         self.t_s = float(t_s)
         self._pose = np.asarray(pose0, dtype=float).copy()
-        self.motion = MotionSource(self.robot, self.calibration, self.streams_available)
+        self.motion = MotionInput(self.robot, self.calibration, self.streams_available)
         self.motion.reset(self.t_s)
 
     @property

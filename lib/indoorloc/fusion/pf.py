@@ -34,10 +34,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..estimators.odometry import wheel_velocities
 from ..geometry import wrap_angle
-from .base import Estimator, register_method
-from .ekf import BeaconNoise, EKFParams, _calibration, _landmark_map, sensor_mount
+from .base import MOTION, Estimator, register_method
+from .ekf import BeaconNoise, EKFParams, _calibration, _landmark_map, motion_input, sensor_mount
 
 __all__ = ["PFParams", "ParticleFilter", "low_variance_resample"]
 
@@ -108,6 +107,7 @@ class ParticleFilter(Estimator):
     """
 
     stream_order = ("odometry", "wheels", "gyro", "beacon", "landmark_obs")
+    requires_streams = (MOTION,)
     uses_landmark_map = True
 
     def __init__(self, robot=None, meta=None, params: PFParams | None = None, landmarks=None):
@@ -132,13 +132,10 @@ class ParticleFilter(Estimator):
             self.particles[:, 2] = wrap_angle(self.particles[:, 2])
         self.weights = np.full(n, 1.0 / n)
         self.t_s = float(t_s)
-        self._t_pred = float(t_s)
-        self._v = self._w_wheels = 0.0
+        self.motion = motion_input(self, p.motion)
+        self.motion.reset(self.t_s)
         self._w_gyro: float | None = None
         self._t_gyro = -math.inf
-        self._t_wheels: float | None = None
-        self._ticks = None
-        self._stationary = False
         self._pending = [0.0, 0.0, 0.0]  # body-frame motion since the last flush
         self._pending_var = [0.0, 0.0, 0.0]  # along, across, heading
         self.w_slow = self.w_fast = 0.0
@@ -178,32 +175,13 @@ class ParticleFilter(Estimator):
 
     # --- motion -------------------------------------------------------------------------
     def on_odometry(self, t_s: float, d: dict):
-        # the robot's v and omega are its nominal wheels' (EKF.on_odometry)
-        self._set_wheel_speeds(
-            *wheel_velocities(float(d["v"]), float(d["omega"]), self.robot.wheelbase_m)
-        )
+        if self.motion.odometry(t_s, d) is None:
+            return False
         self._advance(t_s)
 
-    def _set_wheel_speeds(self, vl: float, vr: float) -> None:
-        """Wheel speeds (nominal wheels) -> corrected travel rate and wheel yaw rate."""
-        cal = self.calibration
-        self._stationary = vl == 0.0 and vr == 0.0
-        vl, vr = vl * cal["c_left"], vr * cal["c_right"]
-        self._v, self._w_wheels = 0.5 * (vl + vr), (vr - vl) / cal["wheelbase_m"]
-
     def on_wheels(self, t_s: float, d: dict):
-        r = self.robot
-        if "ticks_left" in d:
-            tl, tr = float(d["ticks_left"]), float(d["ticks_right"])
-            prev, t_prev = self._ticks, self._t_wheels
-            self._ticks, self._t_wheels = (tl, tr), t_s
-            if prev is None or t_s <= t_prev:
-                return False
-            vl = (tl - prev[0]) * r.metres_per_tick_left / (t_s - t_prev)
-            vr = (tr - prev[1]) * r.metres_per_tick_right / (t_s - t_prev)
-        else:
-            vl, vr = float(d["v_left"]), float(d["v_right"])
-        self._set_wheel_speeds(vl, vr)
+        if self.motion.wheels(t_s, d) is None:
+            return False
         self._advance(t_s)
 
     def on_gyro(self, t_s: float, d: dict):
@@ -212,13 +190,12 @@ class ParticleFilter(Estimator):
 
     def _advance(self, t_s: float) -> None:
         """Accumulate the held motion since the last call (floats; particles untouched)."""
-        dt = t_s - self._t_pred
-        if dt <= 0.0:
+        step = self.motion.step(t_s)
+        if step is None:
             return
-        self._t_pred = t_s
+        dt, dP, w_wheels, _, still = step
         p, q = self.params, self.params.motion
-        dP = self._v * dt
-        if self._stationary:
+        if still:
             dth, q_th = 0.0, 0.0
         elif self._w_gyro is not None and t_s - self._t_gyro <= q.gyro_timeout_s:
             cal = self.calibration
@@ -226,7 +203,7 @@ class ParticleFilter(Estimator):
             dth = rate * dt
             q_th = (q.gyro_rate_var_rad2_s + q.gyro_scale_var_per_rad * abs(rate)) * dt
         else:
-            dth = self._w_wheels * dt
+            dth = w_wheels * dt
             q_th = q.wheel_heading_var_rad2_per_m * abs(dP) + (
                 q.wheel_heading_var_rad2_per_rad * abs(dth)
             )
@@ -267,6 +244,8 @@ class ParticleFilter(Estimator):
 
     def on_beacon(self, t_s: float, d: dict):
         self._advance(t_s)
+        if self.motion.stale:  # the pose is not predicted to the fix's time
+            return False
         self._flush()
         p = self.params
         zx, zy, zt = float(d["x"]), float(d["y"]), float(d["theta"])
@@ -298,6 +277,8 @@ class ParticleFilter(Estimator):
         if lm is None:
             return False
         self._advance(t_s)
+        if self.motion.stale:
+            return False
         self._flush()
         p = self.params
         sx, sy, st = self._sensor(self.landmark_mount)

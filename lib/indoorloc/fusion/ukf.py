@@ -1,7 +1,8 @@
 """The EKF's model through filterpy's unscented Kalman filter.
 
-Same state (x, y, theta, gyro bias), inputs, noise, gating and flip handling as
-:class:`~indoorloc.fusion.ekf.EKF`; the difference is how the non-linear motion and
+Same state (x, y, theta, gyro bias), inputs, noise (the EKF's own ``_beacon_R`` and
+``_landmark_R``, ``fix_var_factor`` included), gating, flip handling and landmark
+guards as :class:`~indoorloc.fusion.ekf.EKF`; the difference is how the non-linear motion and
 measurement models carry the uncertainty: sigma points (van der Merwe's scaled set)
 instead of Jacobians. Angles need care in three places, which is what filterpy's hooks
 are for: the mean of sigma points (a circular mean for theta), residuals (wrapped),
@@ -151,11 +152,7 @@ class UKF(EKF):
             return np.array([s[0] + c * mx - sn * my, s[1] + sn * mx + c * my, _wrap(s[2] + mt)])
 
         px, py, pth = hx(self.kf.x)
-        if "var_x" in d:
-            R = np.diag([float(d["var_x"]), float(d["var_y"]), float(d["var_theta"])])
-        else:
-            sxy, sth = p.beacon.std(px, py)
-            R = np.diag([sxy * sxy, sxy * sxy, sth * sth])
+        R = self._beacon_R(d, px, py)
         zx, zy, dth = self._delayed_fix_shift(t_s, float(d["x"]), float(d["y"]), pth)
         r_th, ambiguous = self._heading_residual(float(d["theta"]), pth - dth, R[2, 2])
         if ambiguous or not p.use_beacon_heading:
@@ -168,11 +165,9 @@ class UKF(EKF):
         return self._fix_outcome(ok, zx, zy, float(d["theta"]), R)
 
     def on_landmark_obs(self, t_s: float, d: dict):
-        lm = self.landmarks.get(int(d["landmark_id"]))
+        lm = self._landmark_seen(t_s, d)
         if lm is None:
-            return super().on_landmark_obs(t_s, d)  # warns
-        self._advance(t_s)
-        p = self.params
+            return False
         mx, my, mt = self.landmark_mount
 
         def hx(s):
@@ -181,8 +176,6 @@ class UKF(EKF):
             dy = lm[1] - (s[1] + sn * mx + c * my)
             return np.array([math.hypot(dx, dy), _wrap(math.atan2(dy, dx) - s[2] - mt)])
 
-        zr = float(d["range"])
-        sr = max(p.landmark_range_std_m, p.landmark_range_rel * zr)
-        R = np.diag([sr * sr, p.landmark_bearing_std_rad**2])
-        z = np.array([zr, wrap_angle(float(d["bearing"]))])
+        R = self._landmark_R(float(d["range"]))
+        z = np.array([float(d["range"]), wrap_angle(float(d["bearing"]))])
         return self._ukf_update(t_s, "landmark_obs", z, R, hx, (1,))
