@@ -566,8 +566,9 @@ def self_calibration(log: Log) -> dict:
             pass
         else:
             cal["gyro_bias_rad_s"] = est.bias_rad_s
-            cal["gyro_bias_std_rad_s"] = est.std_rad_s
-            steps["gyro_bias"] = {"samples": int(est.n), "stops": int(n_stops)}
+            steps["gyro_bias"] = {
+                "std_rad_s": est.std_rad_s, "samples": int(est.n), "stops": int(n_stops)
+            }  # fmt: skip
     src = log.meta.get("source", {})
     if src.get("odometry_is_commands") and log.landmark_obs is not None:
         c = calibrate_commands(log)

@@ -31,7 +31,7 @@ import numpy as np
 
 from ..geometry import wrap_angle
 from ..logs.sensors import sensor_mount
-from .base import register_method
+from .base import MOTION, register_method
 from .gyrodometry import Gyrodometry
 from .noise import resolve
 from .northstar import THESIS_WINDOW_N, Northstar
@@ -74,6 +74,8 @@ class Method1(_HomeRadius, Gyrodometry):
     home_xy_m : (2,) or None
         Home position (None: the start pose's).
     """
+
+    requires_streams = (MOTION, ("gyro",), ("beacon",))
 
     def __init__(
         self,
@@ -122,7 +124,7 @@ class Method1(_HomeRadius, Gyrodometry):
 
     def on_beacon(self, t_s, data):
         self.northstar.on_beacon(t_s, data)
-        if self.reseed and self.inside:
+        if self.reseed and self.inside and self._motion_current(t_s):
             self.set_pose(self.northstar.pose)
         self._track(t_s)
         return True
@@ -159,6 +161,8 @@ class Method2(_HomeRadius, Gyrodometry):
     home_xy_m : (2,) or None
         Home position (None: the start pose's).
     """
+
+    requires_streams = (MOTION, ("gyro",), ("beacon",))
 
     def __init__(
         self,
@@ -205,6 +209,8 @@ class Method2(_HomeRadius, Gyrodometry):
         """Correct x, y with a fix inside the radius; its heading is not used (Fig. 30)."""
         if self.distance_from_home_m(self._pose) > self.params.radius_m:
             return False
+        if not self._motion_current(t_s):
+            return False  # the pose is the last wheel sample's
         mx, my, _ = self.mount
         th = self._pose[2]
         c, s = math.cos(th), math.sin(th)
