@@ -19,9 +19,7 @@ TRIAL_LENGTH_M = 1.0
 
 @register_bench("montecarlo")
 def dask_scaling(quick: bool = False) -> dict:
-    from distributed import Client, LocalCluster
-
-    from ..experiments.montecarlo import run_trials, trial_seeds
+    from ..experiments.montecarlo import dask_executor, run_trials, trial_seeds
     from ..experiments.table3 import EXP1_LINES, table3_trial
 
     n = 8 if quick else 24
@@ -32,17 +30,7 @@ def dask_scaling(quick: bool = False) -> dict:
     ]
     rates = {}
     for workers in (1, 2):
-        with (
-            LocalCluster(
-                n_workers=workers,
-                threads_per_worker=1,
-                processes=True,
-                host="127.0.0.1",
-                dashboard_address=None,
-            ) as cluster,
-            Client(cluster) as client,
-        ):
-            ex = client.get_executor()
+        with dask_executor(workers=workers) as ex:
             run_trials(table3_trial, configs[:workers], executor=ex, cache=False)  # warm
             t0 = time.perf_counter()
             run_trials(table3_trial, configs, executor=ex, cache=False)

@@ -1,10 +1,16 @@
-"""``indoorloc run NAME``: run a registered experiment (the same code the book calls)."""
+"""``indoorloc run NAME``: run a registered experiment (the same code the book calls).
+
+``--workers N`` / ``--scheduler tcp://HOST:PORT`` run its Monte Carlo trials on a Dask
+cluster (local, or one started with ``dask scheduler`` and ``dask worker``); the results
+are the same as on the default local process pool.
+"""
 
 from __future__ import annotations
 
 import json
 
 from .. import experiments
+from ._cluster import add_cluster_options, cluster_executor
 
 
 def add_command(sub) -> None:
@@ -15,6 +21,7 @@ def add_command(sub) -> None:
     p.add_argument("--seeds", type=int, default=1, help="number of seeds for Monte Carlo runs")
     p.add_argument("--quick", action="store_true", help="a smaller, faster version")
     p.add_argument("--json", action="store_true", help="print the result as JSON")
+    add_cluster_options(p)
     p.set_defaults(handler=handle)
 
 
@@ -25,7 +32,11 @@ def handle(args) -> int:
         return 0 if args.list else 2
     if args.seeds < 1:
         raise ValueError("--seeds must be at least 1")
-    result = experiments.run(args.name, seed=args.seed, seeds=args.seeds, quick=args.quick)
+    from ..experiments.montecarlo import default_executor
+
+    experiments.get(args.name)  # an unknown name fails before a cluster starts
+    with cluster_executor(args) as executor, default_executor(executor):
+        result = experiments.run(args.name, seed=args.seed, seeds=args.seeds, quick=args.quick)
     if args.json:
         print(json.dumps(result, indent=None, sort_keys=False, default=float))
     else:

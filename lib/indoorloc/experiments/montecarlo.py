@@ -5,7 +5,10 @@ the runner makes that cheap and safe:
 
 - **any executor**: a local process pool by default; a Dask cluster's
   ``Client.get_executor()`` (or any other :class:`concurrent.futures.Executor`) when the
-  user has one. The trial function must be a picklable module-level function;
+  user has one. The trial function must be a picklable module-level function.
+  :func:`dask_executor` starts or reaches a cluster, and :func:`default_executor` makes an
+  executor the default of every :func:`run_trials` call inside it (how ``indoorloc run
+  --workers N`` / ``--scheduler ADDR`` reach every Monte Carlo experiment);
 - **identical results whatever the executor**: every trial is a pure function of its
   configuration (seeds included) and results come back in configuration order;
 - **progress** with tqdm when the run is interactive (a terminal), silent otherwise, so
@@ -16,28 +19,42 @@ the runner makes that cheap and safe:
 
 Example, with Dask::
 
-    from distributed import Client, LocalCluster
-    with LocalCluster(n_workers=2, threads_per_worker=1) as cluster, Client(cluster) as client:
-        results = run_trials(my_trial, configs, executor=client.get_executor())
+    with dask_executor(workers=2) as ex:  # or scheduler="tcp://host:8786"
+        results = run_trials(my_trial, configs, executor=ex)
 """
 
 from __future__ import annotations
 
 import hashlib
 import json
+import logging
 import os
 import sys
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from concurrent.futures import Executor, ProcessPoolExecutor, as_completed
+from contextlib import contextmanager
+from contextvars import ContextVar
 from functools import cache
 from pathlib import Path
 
 import numpy as np
 from tqdm import tqdm
 
-__all__ = ["TrialCache", "code_version", "run_trials", "trial_seeds"]
+__all__ = [
+    "TrialCache",
+    "code_version",
+    "dask_executor",
+    "default_executor",
+    "run_trials",
+    "trial_seeds",
+]
 
 PACKAGE_ROOT = Path(__file__).resolve().parents[1]
+
+SCHEDULER_TIMEOUT_S = 10
+"""How long :func:`dask_executor` waits for a scheduler given by address."""
+
+_DEFAULT_EXECUTOR: ContextVar[Executor | None] = ContextVar("default_executor", default=None)
 
 
 def trial_seeds(seed: int, n: int) -> list[int]:
@@ -95,6 +112,60 @@ class TrialCache:
         tmp.replace(path)  # atomic: concurrent runs never read half a file
 
 
+@contextmanager
+def dask_executor(workers: int | None = None, scheduler: str | None = None) -> Iterator:
+    """An executor on a Dask cluster, shut down on exit; None when neither is given.
+
+    ``workers``: a local cluster of that many worker processes of one thread each (the
+    trials are CPU-bound numpy, so one thread a process keeps them from competing for a
+    core). ``scheduler``: the cluster a user started (``dask scheduler`` and ``dask
+    worker``) at this address, e.g. ``tcp://10.0.0.5:8786``; its workers must import
+    this library and see the same files at the same paths.
+    """
+    if workers is not None and scheduler is not None:
+        raise ValueError("give a number of local workers or a scheduler address, not both")
+    if workers is None and scheduler is None:
+        yield None
+        return
+    from distributed import Client, LocalCluster
+
+    if scheduler is None:
+        if workers < 1:
+            raise ValueError(f"--workers must be at least 1, found {workers}")
+        cluster = LocalCluster(
+            n_workers=workers,
+            threads_per_worker=1,
+            processes=True,
+            host="127.0.0.1",
+            dashboard_address=":0",  # any free port: another cluster may hold the default
+            silence_logs=logging.ERROR,  # not its start-up and shut-down chatter
+        )
+        client = Client(cluster)
+    else:
+        cluster = None
+        try:
+            client = Client(scheduler, timeout=SCHEDULER_TIMEOUT_S)
+        except OSError as exc:  # TimeoutError included: nothing answers at that address
+            raise ValueError(f"no Dask scheduler reachable at {scheduler}: {exc}") from None
+    try:
+        yield client.get_executor()
+    finally:
+        client.close()
+        if cluster is not None:
+            cluster.close()
+
+
+@contextmanager
+def default_executor(executor: Executor | None) -> Iterator[Executor | None]:
+    """Make ``executor`` what :func:`run_trials` uses when called without one (None: its
+    own process pool), inside the ``with`` block."""
+    token = _DEFAULT_EXECUTOR.set(executor)
+    try:
+        yield executor
+    finally:
+        _DEFAULT_EXECUTOR.reset(token)
+
+
 def run_trials(
     trial: Callable[..., dict],
     configs: Sequence[dict],
@@ -112,13 +183,15 @@ def run_trials(
     configs
         One dict of keyword arguments per trial (seeds included: see :func:`trial_seeds`).
     executor
-        Any :class:`concurrent.futures.Executor`; default: a process pool over all cores
-        (created and shut down here). Pass ``Client.get_executor()`` for Dask.
+        Any :class:`concurrent.futures.Executor`; default: the one set by
+        :func:`default_executor`, else a process pool over all cores (created and shut
+        down here). Pass ``Client.get_executor()`` (:func:`dask_executor`) for Dask.
     cache
         True (default directory), False/None (no cache) or a :class:`TrialCache`.
     progress
         Show a tqdm bar; default: only when stderr is a terminal.
     """
+    executor = executor if executor is not None else _DEFAULT_EXECUTOR.get()
     store = TrialCache() if cache is True else (cache or None)
     keys = [store.key(trial, c) if store else None for c in configs]
     results: list = [store.get(k) if store else None for k in keys]
