@@ -21,6 +21,9 @@ What the "Real robots" chapter and ``indoorloc report`` share:
 * :func:`sighting_error`: one fiducial sighting against the reference, as a point
   (range, bearing) and as a full-pose fix.
 
+:func:`write_summary_report` is the page of a batch over many logs instead
+(``indoorloc report --summary DIR``, :mod:`indoorloc.experiments.batch_logs`).
+
 :func:`write_report` executes the analysis notebook (``reports/analysis.md``, shipped with
 the package) on a log with papermill and writes it as one self-contained HTML file.
 """
@@ -75,6 +78,7 @@ __all__ = [
     "scored_rpe",
     "sighting_error",
     "write_report",
+    "write_summary_report",
 ]
 
 NOTEBOOK = Path(__file__).parent / "reports" / "analysis.md"
@@ -708,3 +712,82 @@ def plot_errors(ax, result: Analysis, title: str = "") -> None:
         ax.plot(a.t_s - a.t_s[0], err, lw=0.7, label=name)
     ax.set(xlabel="time (s)", ylabel="position error (m)", yscale="log", title=title)
     ax.legend(fontsize=7)
+
+
+SUMMARY_HEADERS = {
+    "log": "log",
+    "method": "method",
+    "status": "status",
+    "duration_s": "duration (s)",
+    "distance_m": "distance (m)",
+    "ate_m": "ATE (m)",
+    "rpe_m": "RPE over 1 s (m)",
+    "rpe_deg": "RPE over 1 s (deg)",
+    "nees_mean": "mean NEES",
+    "final_error_m": "final error (m)",
+}
+"""Columns of the batch summary shown in the page's table, under these headers."""
+
+
+def write_summary_report(batch_dir: str | Path, out: str | Path | None = None) -> Path:
+    """One self-contained HTML page on a batch's ``summary.csv``; default ``DIR/summary.html``.
+
+    The table of every log, the error and the NEES per scored log (:mod:`indoorloc.plots.batch`,
+    inline SVG), and the logs that failed with their errors. Loads nothing from the network.
+    """
+    import html
+
+    from .experiments.batch_logs import read_summary
+    from .plots import batch as batch_plots
+
+    summary = read_summary(batch_dir)
+    out = Path(out) if out is not None else Path(batch_dir) / "summary.html"
+    failed = summary[summary["status"] != "ok"]
+    scored = summary[(summary["status"] == "ok") & np.isfinite(summary["ate_m"])]
+    parts = [
+        f"<h1>Batch summary: {html.escape(str(batch_dir))}</h1>",
+        f"<p>{len(summary)} logs: {len(summary) - len(failed)} ok ({len(scored)} scored "
+        f"against a reference), {len(failed)} failed.</p>",
+        summary[list(SUMMARY_HEADERS)]
+        .rename(columns=SUMMARY_HEADERS)
+        .to_html(index=False, na_rep="", float_format=lambda v: f"{v:.3g}", border=0),
+    ]
+    for column, plot in (
+        ("ate_m", batch_plots.errors_per_log),
+        ("nees_mean", batch_plots.nees_per_log),
+    ):
+        if np.isfinite(summary.loc[summary["status"] == "ok", column]).any():
+            parts.append(_svg(plot(summary)))
+    if len(failed):
+        parts += [
+            "<h2>Failed logs</h2>",
+            failed[["log", "error"]].to_html(index=False, border=0),
+        ]
+    page = "\n".join(
+        [
+            "<!DOCTYPE html>",
+            '<html><head><meta charset="utf-8"><title>Batch summary</title>',
+            f"<style>{SUMMARY_CSS}</style></head><body>",
+            *parts,
+            "</body></html>",
+        ]
+    )
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_text(page, encoding="utf-8")
+    return out
+
+
+SUMMARY_CSS = (
+    "body{font-family:sans-serif;max-width:60em;margin:2em auto}"
+    "table{border-collapse:collapse}th,td{padding:2px 8px;text-align:right}"
+    "td:first-child,th:first-child{text-align:left}tr:nth-child(even){background:#f3f3f3}"
+)
+
+
+def _svg(fig) -> str:
+    import io
+
+    buf = io.StringIO()
+    fig.savefig(buf, format="svg")
+    text = buf.getvalue()
+    return text[text.index("<svg") :]  # inline: drop the XML declaration and doctype

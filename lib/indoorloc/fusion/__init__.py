@@ -10,7 +10,11 @@ import pkgutil
 
 from .base import Estimator, localize, make, method_names, register_method
 
-__all__ = ["Estimator", "localize", "make", "method_names", "register_method"]
+__all__ = ["DEFAULT_METHOD", "Estimator", "localize", "make", "method_names", "register_method"]
+
+DEFAULT_METHOD = "ekf"
+"""The method a command runs when none is named (``indoorloc batch``). A stand-in until
+the recommended estimator (issue 16) sets it; commands read it from here only."""
 
 for _mod in pkgutil.iter_modules(__path__):
     if _mod.name != "base":
