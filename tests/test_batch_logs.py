@@ -83,8 +83,9 @@ def test_summary_numbers_are_those_of_evaluate(tmp_path):
 
 def test_a_damaged_log_fails_alone_and_its_row_names_file_line_and_field(cli, logs, tmp_path):
     out = tmp_path / "out"
-    code, stdout, _ = cli("batch", logs, "--out", out, "--method", "ekf")
+    code, stdout, err = cli("batch", logs, "--out", out, "--method", "ekf")
     assert code == 0
+    assert err.splitlines() == [f"3 ok, 1 failed -> {out}/summary.csv"]  # no bar off a terminal
     summary = read_summary(out)
     ok = summary[summary["status"] == "ok"]
     assert list(ok["log"]) == ["run0", "run1", "run2"]

@@ -7,7 +7,7 @@ from concurrent.futures import ProcessPoolExecutor, ThreadPoolExecutor
 import numpy as np
 import pytest
 
-from indoorloc.experiments.montecarlo import TrialCache, run_trials, trial_seeds
+from indoorloc.experiments.montecarlo import TrialCache, dask_executor, run_trials, trial_seeds
 from indoorloc.experiments.odometry import odometry_drift_trial
 
 CONFIGS = [{"seed": s, "distance_m": 5.0} for s in trial_seeds(7, 6)]
@@ -30,16 +30,9 @@ def test_results_are_identical_on_every_executor(tmp_path):
 
 
 def test_dask_local_cluster_on_loopback_gives_the_same_results():
-    distributed = pytest.importorskip("distributed")
-    with (
-        distributed.LocalCluster(
-            n_workers=2, threads_per_worker=1, host="127.0.0.1", dashboard_address=None
-        ) as cluster,
-        distributed.Client(cluster) as client,
-    ):
-        dask = run_trials(
-            odometry_drift_trial, CONFIGS, executor=client.get_executor(), cache=False
-        )
+    pytest.importorskip("distributed")
+    with dask_executor(workers=2) as ex:
+        dask = run_trials(odometry_drift_trial, CONFIGS, executor=ex, cache=False)
     assert dask == [odometry_drift_trial(**c) for c in CONFIGS]
 
 

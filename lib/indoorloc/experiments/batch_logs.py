@@ -94,7 +94,7 @@ def find_logs(paths: Iterable[str | Path]) -> list[Path]:
     """
     found: dict[Path, None] = {}
     for given in paths:
-        root = Path(given).resolve()
+        root = Path(os.path.abspath(given))  # symlinked logs keep the names given
         if not root.is_dir():
             raise ValueError(f"{given}: not a directory")
         logs = [root] if is_log_dir(root) else _logs_below(root)
@@ -213,7 +213,7 @@ def run_batch(
     method = method or fusion.DEFAULT_METHOD
     if method not in fusion.method_names():
         raise KeyError(f"no method {method!r}; known: {', '.join(fusion.method_names())}")
-    out = Path(out).resolve()
+    out = Path(os.path.abspath(out))
     logs = find_logs(paths)
     inside = [log for log in logs if out.is_relative_to(log)]
     if inside:
