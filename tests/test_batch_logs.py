@@ -99,23 +99,32 @@ def test_a_damaged_log_fails_alone_and_its_row_names_file_line_and_field(cli, lo
     assert code == 1
 
 
-def test_a_rerun_skips_fresh_logs_and_redoes_changed_ones(logs, tmp_path):
+def test_a_rerun_skips_fresh_logs_and_redoes_changed_ones(logs, tmp_path, monkeypatch):
     out = tmp_path / "out"
     run_batch([logs], out, method="odometry")
-    stamp = {n: (out / n / "result.json").stat().st_mtime_ns for n in ("run0", "run1", "run2")}
-    broken = (out / "broken" / "result.json").stat().st_mtime_ns
-    time.sleep(0.01)
+    names = ("run0", "run1", "run2")
+
+    def stamps():
+        return {n: (out / n / "result.json").stat().st_mtime_ns for n in (*names, "broken")}
+
+    first = stamps()
     later = time.time() + 5
     os.utime(logs / "week1" / "run1" / "odometry.csv", (later, later))
     again = run_batch([logs], out, method="odometry")
-    now = {n: (out / n / "result.json").stat().st_mtime_ns for n in stamp}
-    assert now["run0"] == stamp["run0"] and now["run2"] == stamp["run2"]
-    assert now["run1"] > stamp["run1"]  # its input changed
-    assert (out / "broken" / "result.json").stat().st_mtime_ns > broken  # failed: retried
+    second = stamps()
+    assert second["run0"] == first["run0"] and second["run2"] == first["run2"]
+    assert second["run1"] > first["run1"]  # its input changed
+    assert second["broken"] > first["broken"]  # failed logs are retried
     assert list(again["status"]) == ["failed", "ok", "ok", "ok"]
     run_batch([logs / "week1" / "run0"], out, method="ekf")  # another method: not fresh
-    assert (out / "run0" / "result.json").stat().st_mtime_ns > stamp["run0"]
     assert json.loads((out / "run0" / "result.json").read_text())["method"] == "ekf"
+    monkeypatch.setattr(batch_logs, "code_version", lambda: "another library")
+    run_batch([logs / "week2" / "run2"], out, method="odometry")  # another library: not fresh
+    assert stamps()["run2"] > first["run2"]
+    _damage(logs / "week2" / "run2", "odometry.csv")
+    row = run_batch([logs / "week2" / "run2"], out, method="odometry").iloc[0]
+    assert row["status"] == "failed" and "odometry.csv:5: t" in row["error"]
+    assert not (out / "run2" / "estimate.csv").exists()  # no stale estimate of a failed log
 
 
 @pytest.fixture(scope="module")

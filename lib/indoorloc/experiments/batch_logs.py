@@ -7,15 +7,16 @@
 - ``DIR/<log name>/evaluation.json``, where the log has a reference (``ground_truth.csv``):
   the numbers of ``indoorloc evaluate --json`` (:func:`~indoorloc.evaluation.evaluate`)
   and the RPE over :data:`RPE_LAG_S` (:func:`~indoorloc.evaluation.rpe`);
-- ``DIR/<log name>/result.json``: the log's summary row, written last (its presence
+- ``DIR/<log name>/result.json``: the log's summary row and the library's
+  :func:`~indoorloc.experiments.montecarlo.code_version`, written last (its presence
   means the log is done);
 - ``DIR/summary.csv``: one row per log (:data:`SUMMARY_COLUMNS`), in log-name order.
 
 A log that cannot be read or localized gets the row ``status = failed`` with a one-line
 ``error`` (for a damaged log, the reader's :class:`~indoorloc.logs.LogFormatError`:
 file, line, field and problem), and the others go on. A rerun skips every log whose
-``result.json`` is ``ok``, is for the same method, and is newer than every file of the
-log; failed logs are tried again.
+``result.json`` is ``ok``, is for the same method and the same library source, and is
+newer than every file of the log; failed logs are tried again.
 
 Each log is one trial of :func:`~indoorloc.experiments.montecarlo.run_trials`, so any
 executor runs a batch (a process pool by default, a Dask cluster with
@@ -39,7 +40,7 @@ import pandas as pd
 from .. import fusion
 from ..evaluation import associate, evaluate, json_safe, rpe
 from ..logs import STREAMS, LogFormatError, read_log
-from .montecarlo import run_trials
+from .montecarlo import code_version, run_trials
 
 __all__ = [
     "RPE_LAG_S",
@@ -125,6 +126,8 @@ def localize_log(log_dir: str, out_dir: str, method: str) -> dict:
     ``error`` (the module docstring). The trial function of :func:`run_batch`.
     """
     out = Path(out_dir)
+    for stale in ("estimate.csv", "evaluation.json"):  # a log that fails now has none
+        (out / stale).unlink(missing_ok=True)
     row = dict.fromkeys(SUMMARY_COLUMNS, math.nan)
     row.update(log=Path(log_dir).name, method=method, status="ok", error="", path=log_dir)
     try:
@@ -132,7 +135,8 @@ def localize_log(log_dir: str, out_dir: str, method: str) -> dict:
     except Exception as exc:  # one bad log must not stop a batch: its row says why
         row.update(status="failed", error=_one_line(exc))
     out.mkdir(parents=True, exist_ok=True)
-    _write_atomic(out / "result.json", json.dumps(json_safe(row), indent=1))
+    saved = {**row, "code_version": code_version()}
+    _write_atomic(out / "result.json", json.dumps(json_safe(saved), indent=1))
     return row
 
 
@@ -182,7 +186,8 @@ def _write_atomic(path: Path, text: str) -> None:
 
 
 def is_fresh(log_dir: Path, out_dir: Path, method: str) -> bool:
-    """True when ``out_dir`` holds an ``ok`` result of ``method`` newer than the log."""
+    """True when ``out_dir`` holds an ``ok`` result of ``method``, made by this version of
+    the library, newer than every file of the log."""
     result = out_dir / "result.json"
     if not result.is_file():
         return False
@@ -190,7 +195,9 @@ def is_fresh(log_dir: Path, out_dir: Path, method: str) -> bool:
         row = json.loads(result.read_text(encoding="utf-8"))
     except (json.JSONDecodeError, UnicodeDecodeError):
         return False
-    if row.get("status") != "ok" or row.get("method") != method:
+    if (row.get("status"), row.get("method")) != ("ok", method):
+        return False
+    if row.get("code_version") != code_version():
         return False
     newest_input = max(p.stat().st_mtime_ns for p in [log_dir, *log_dir.iterdir()])
     return result.stat().st_mtime_ns > newest_input
