@@ -13,8 +13,6 @@ from __future__ import annotations
 
 import sys
 
-from ..report import write_report, write_summary_report
-
 
 def add_command(sub) -> None:
     p = sub.add_parser("report", help="write an HTML report on a log", description=__doc__)
@@ -25,6 +23,8 @@ def add_command(sub) -> None:
 
 
 def handle(args) -> int:
+    from ..report import write_report, write_summary_report
+
     if args.summary:
         if args.log:
             raise ValueError("give a log directory or --summary DIR, not both")
