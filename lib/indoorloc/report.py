@@ -750,7 +750,7 @@ def write_summary_report(batch_dir: str | Path, out: str | Path | None = None) -
         f"against a reference), {len(failed)} failed.</p>",
         summary[list(SUMMARY_HEADERS)]
         .rename(columns=SUMMARY_HEADERS)
-        .to_html(index=False, na_rep="", float_format=lambda v: f"{v:.3g}", border=0),
+        .to_html(index=False, na_rep="", float_format=_three_figures, border=0),
     ]
     for column, plot in (
         ("ate_m", batch_plots.errors_per_log),
@@ -782,6 +782,11 @@ SUMMARY_CSS = (
     "table{border-collapse:collapse}th,td{padding:2px 8px;text-align:right}"
     "td:first-child,th:first-child{text-align:left}tr:nth-child(even){background:#f3f3f3}"
 )
+
+
+def _three_figures(v: float) -> str:
+    """Three significant figures, whole numbers from 1000 up (no exponent in a table)."""
+    return f"{v:#.3g}" if abs(v) < 1000 else f"{v:.0f}"
 
 
 def _svg(fig) -> str:
