@@ -12,6 +12,7 @@ parts:
       - file: notebooks/gyrodometry
       - file: notebooks/northstar_fusion
       - file: notebooks/consistent_filter
+      - file: notebooks/whole_log
       - file: notebooks/navigation
       - file: notebooks/experiments
       - file: notebooks/real_robots

@@ -39,6 +39,7 @@ __all__ = [
     "estimate_frame",
     "localize",
     "make",
+    "method_class",
     "method_names",
     "method_summary",
     "register_method",
@@ -88,6 +89,14 @@ class Estimator(ABC):
     def cov(self) -> np.ndarray:
         """Pose covariance (3, 3); NaN where a method keeps none (e.g. plain odometry)."""
         return np.full((3, 3), np.nan)
+
+    def result(self, frame: pd.DataFrame) -> pd.DataFrame:
+        """The estimate table :func:`localize` returns, given the online rows ``frame``.
+
+        The online rows themselves; an offline method (a smoother that needs the whole
+        log, :mod:`~indoorloc.fusion.factor_graph`) replaces them with its solution.
+        """
+        return frame
 
     def process(self, msg: Message) -> bool:
         """Apply one message; return whether it was used."""
@@ -150,6 +159,14 @@ def method_names() -> list[str]:
     return sorted(_METHODS)
 
 
+def method_class(name: str) -> Callable[..., Estimator]:
+    """The class registered as ``name``."""
+    try:
+        return _METHODS[name]
+    except KeyError:
+        raise KeyError(f"no method {name!r}; known: {', '.join(method_names())}") from None
+
+
 def method_summary(name: str) -> str:
     """First line of a registered method's docstring (for ``indoorloc localize --list``)."""
     lines = (_METHODS[name].__doc__ or "").strip().splitlines()
@@ -158,10 +175,7 @@ def method_summary(name: str) -> str:
 
 def make(name: str, log: Log | None = None, **kwargs) -> Estimator:
     """Build method ``name`` for ``log`` (robot parameters and mounts from its meta)."""
-    try:
-        cls = _METHODS[name]
-    except KeyError:
-        raise KeyError(f"no method {name!r}; known: {', '.join(method_names())}") from None
+    cls = method_class(name)
     robot = (log.robot if log is not None else None) or PIONEER_3DX
     if log is not None and log.landmarks is not None and getattr(cls, "uses_landmark_map", False):
         kwargs.setdefault("landmarks", log.landmarks)  # landmarks.csv: the map, not a stream
@@ -224,7 +238,7 @@ def localize(
                 rows[-1] = row
             else:
                 rows.append(row)
-    return estimate_frame(rows)
+    return est.result(estimate_frame(rows))
 
 
 def replay_order(est: Estimator) -> tuple[str, ...] | None:

@@ -1,0 +1,49 @@
+"""The chapter "The whole log at once": a filter, its RTS smoother, the batch factor graph
+and iSAM2 side by side on one log (accuracy, NEES, run time)."""
+
+from __future__ import annotations
+
+import time
+
+import pandas as pd
+
+from ..evaluation import evaluate
+from ..fusion import localize, make
+from ..fusion.smoother import smooth
+from ..logs import Log
+
+__all__ = ["METHODS", "compare"]
+
+METHODS = ("ekf", "ekf+rts", "smoother", "isam2")
+"""The online filter, its RTS smoother, the batch graph, the incremental graph."""
+
+
+def compare(log: Log, methods=METHODS, options: dict | None = None) -> dict:
+    """Each method's estimate over ``log``, its scores against the log's reference and its
+    run time (s, and microseconds per message of the log).
+
+    ``ekf+rts`` is :func:`~indoorloc.fusion.smoother.smooth` on ``ekf_filterpy`` (the
+    same filter as ``ekf``); ``options`` are keyword arguments of
+    :func:`~indoorloc.fusion.make` per method.
+    """
+    opts = options or {}
+    n_msgs = sum(len(f) for s, f in log.streams.items() if s not in ("ground_truth", "landmarks"))
+    estimates, rows, filters = {}, {}, {}
+    for m in methods:
+        tic = time.perf_counter()
+        if m == "ekf+rts":
+            est = smooth(log, "ekf_filterpy", **opts.get("ekf", {}))
+        else:
+            filters[m] = make(m, log, **opts.get(m, {}))
+            est = localize(log, filters[m])
+        run_s = time.perf_counter() - tic
+        r = evaluate(log.ground_truth, est)
+        estimates[m] = est
+        rows[m] = {
+            "ATE (m)": r["ate_rmse_m"],
+            "final error (% of distance)": r["error_pct_of_distance"]["final"],
+            "mean NEES (3 if consistent)": r["nees_mean"],
+            "run time (s)": run_s,
+            "time per message (us)": 1e6 * run_s / max(n_msgs, 1),
+        }
+    return {"estimates": estimates, "table": pd.DataFrame(rows).T, "filters": filters}

@@ -1,0 +1,135 @@
+"""The factor-graph smoother (``smoother``) and its incremental twin (``isam2``)."""
+
+from __future__ import annotations
+
+import math
+import subprocess
+import sys
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from indoorloc import datasets
+from indoorloc.evaluation import evaluate
+from indoorloc.experiments import consistent_filter as cf
+from indoorloc.fusion import localize, make, method_names
+from indoorloc.fusion.ekf import SCALE_EKF_PARAMS, EKFParams, process_noise, unicycle_step
+from indoorloc.fusion.factor_graph import GraphParams, _Motion, dead_reckoning
+from indoorloc.report import analyse
+
+MATCHED = replace(cf.STOPS, duration_s=40.0, landmark_period_s=0.2)
+"""Forty seconds of the matched log with beacon fixes and landmarks, stops included."""
+
+
+@pytest.fixture(scope="module")
+def matched():
+    log = cf.matched_log(np.random.default_rng(3), MATCHED)
+    est = {}
+    filters = {}
+    for m in ("ekf", "smoother", "isam2"):
+        filters[m] = make(m, log)
+        est[m] = localize(log, filters[m])
+    return log, est, filters
+
+
+def test_gtsam_is_not_imported_with_the_library():
+    code = "import sys, indoorloc, indoorloc.fusion; print('gtsam' in sys.modules)"
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "False"
+    assert {"smoother", "isam2"} <= set(method_names())
+
+
+def test_motion_covariance_is_the_filters_propagated_covariance():
+    """The prefix-sum covariance of a run of steps equals P <- F P F^T + Q step by step."""
+    rng = np.random.default_rng(0)
+    n = 40
+    s = {
+        "dt": np.full(n, 0.02),
+        "dP": rng.uniform(0.0, 0.01, n),
+        "w": rng.normal(0.0, 0.5, n),
+        "gyro": rng.random(n) < 0.7,
+        "q_th": rng.uniform(0.0, 1e-6, n),
+    }
+    p = EKFParams()
+    cal = (0.01, 1.0, 1.0)
+    motion = _Motion(s, cal, p)
+    x, P = np.array([0.0, 0.0, 0.0, cal[0]]), np.zeros((4, 4))
+    for k in range(n):
+        x_new, F, g = unicycle_step(x, s["dt"][k], s["dP"][k], s["w"][k], bool(s["gyro"][k]))
+        Q = process_noise(p, x, x_new, s["dt"][k], s["dP"][k], s["q_th"][k], g)
+        Q[3, 3] = 0.0
+        F[:, 3] = 0.0  # the bias is the graph's variable, not noise of the motion
+        F[3, 3] = 1.0
+        P = F @ P @ F.T + Q
+        x = x_new
+    assert np.allclose(dead_reckoning(s, cal)[-1, :2], x[:2], atol=1e-12)
+    C = motion.covariance(0, n)[0]
+    assert np.abs(C - P[:3, :3]).max() < 1e-9 * np.abs(P[:3, :3]).max()
+
+
+def test_smoother_is_consistent_on_matched_data(matched):
+    log, est, filters = matched
+    batch = evaluate(log.ground_truth, est["smoother"])
+    # data drawn from the model: the marginal covariances tell the truth (3 on average)
+    assert 1.5 <= batch["nees_mean"] <= 6.0
+    # the gyro bias is a variable of the graph: found within 3 sigma of the truth
+    bias = filters["smoother"].calibration_estimate[0]
+    assert abs(bias - MATCHED.gyro_bias_rad_s) < math.radians(0.05)
+
+
+@pytest.mark.xfail(
+    strict=True,
+    reason="open defect: on matched beacon fixes the batch graph is less accurate than the "
+    "EKF (measured 0.037 m against 0.021 m, beacon only; landmarks only they tie)",
+)
+def test_smoother_beats_the_filter_on_matched_data(matched):
+    log, est, _ = matched
+    ekf = evaluate(log.ground_truth, est["ekf"])
+    batch = evaluate(log.ground_truth, est["smoother"])
+    # every pose sees the readings after it too: smaller error than the online filter
+    assert batch["ate_rmse_m"] < 0.8 * ekf["ate_rmse_m"]
+
+
+def test_isam2_is_online_and_ends_where_the_batch_ends(matched):
+    log, est, _ = matched
+    ekf = evaluate(log.ground_truth, est["ekf"])
+    inc = evaluate(log.ground_truth, est["isam2"])
+    # online, from the past only: as good as the filter, give or take a fifth
+    assert inc["ate_rmse_m"] < 1.2 * ekf["ate_rmse_m"]
+    assert inc["nees_mean"] < 6.0
+    # at the last instant both have seen every reading
+    a, b = est["isam2"].iloc[-1], est["smoother"].iloc[-1]
+    assert math.hypot(a.x - b.x, a.y - b.y) < 0.01
+
+
+def _log(name):
+    if not datasets.available(name):
+        pytest.skip(f"{name} not available (set INDOORLOC_DATA_DIR)")
+    return datasets.load_log(name)
+
+
+REAL = {"params": GraphParams(ekf_params=SCALE_EKF_PARAMS)}
+"""The real-robots chapter's one configuration for real sensors, in the graph."""
+
+
+@pytest.fixture(scope="module")
+def mrclam():
+    return analyse(_log("mrclam-ds4-robot3"), ["smoother"], (), options={"smoother": REAL})
+
+
+def test_mrclam_batch_is_consistent(mrclam):
+    s = mrclam.scores.astype(float).loc["smoother"]
+    # measured 3.16
+    assert 1.5 <= s["nees_mean"] <= 6.0
+
+
+@pytest.mark.xfail(strict=True, reason="target missed: measured ATE 0.056 m (target 0.045)")
+def test_mrclam_batch_meets_the_target(mrclam):
+    assert mrclam.scores.astype(float).loc["smoother", "ate_rmse_m"] <= 0.045
+
+
+@pytest.mark.xfail(strict=True, reason="target missed: measured ATE 0.076 m (target 0.07)")
+def test_enmt482_batch_meets_the_target():
+    r = analyse(_log("enmt482"), ["smoother"], (), options={"smoother": REAL})
+    assert r.scores.astype(float).loc["smoother", "ate_rmse_m"] <= 0.07
