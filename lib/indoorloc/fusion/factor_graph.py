@@ -43,6 +43,7 @@ GTSAM is imported only here, and only when a graph is built.
 from __future__ import annotations
 
 import math
+import time
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -506,6 +507,8 @@ class BatchSmoother(Estimator):
         """(gyro bias rad/s, speed scale, turn scale) solved with the poses."""
         self.iterations = 0
         self.factors = 0
+        self.solve_s = math.nan
+        """Seconds to build, solve and marginalise the graph (the filter's run excluded)."""
 
     def start(self, t_s, pose0, cov0=None):
         self.front.start(t_s, pose0, cov0)
@@ -530,6 +533,7 @@ class BatchSmoother(Estimator):
         return self.solve(frame["t"].to_numpy(dtype=float))
 
     def solve(self, t_out: np.ndarray) -> pd.DataFrame:
+        tic = time.perf_counter()
         g, gp = _gtsam(), self.graph_params
         rec = self.recorder
         if not rec.steps:
@@ -559,7 +563,9 @@ class BatchSmoother(Estimator):
         kposes = np.array([[values.atPose2(_X(k)).x(), values.atPose2(_X(k)).y(),
                             values.atPose2(_X(k)).theta()] for k in range(len(keys))])  # fmt: skip
         kcov = np.array([marg.marginalCovariance(_X(k)) for k in range(len(keys))])
-        return _carry(motion, keys, kposes, kcov, t_pose, t_out)
+        out = _carry(motion, keys, kposes, kcov, t_pose, t_out)
+        self.solve_s = time.perf_counter() - tic
+        return out
 
     def _graph(self, builder, motion, s, keys, t_pose, cal):
         g = _gtsam()
@@ -751,11 +757,16 @@ class ISAM2Smoother(BatchSmoother):
         self._cache = None
 
     def _current(self) -> pd.DataFrame:
+        stamp = (len(self.recorder.steps), self.updates, self.t_s)
+        if getattr(self, "_now", (None,))[0] == stamp:
+            return self._now[1]
         s, motion = self._since_key()
         n = len(s["t"])
         t = np.array([self.t_s])
         t_pose = np.concatenate([[-math.inf], s["t"]]) if n else np.array([-math.inf])
-        return _carry(motion, np.array([0]), self._kpose[None], self._kcov[None], t_pose, t)
+        now = _carry(motion, np.array([0]), self._kpose[None], self._kcov[None], t_pose, t)
+        self._now = (stamp, now)
+        return now
 
     @property
     def pose(self):
