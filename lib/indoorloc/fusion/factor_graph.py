@@ -96,14 +96,15 @@ class GraphParams:
     """Huber threshold in standard deviations (95 % efficiency on Gaussian data)."""
     landmark_map_std_m: float = 0.001
     """Prior std of a landmark whose map states none (a surveyed map: 1 mm)."""
-    scale_std: float = 0.1
-    """Prior std of the odometry's speed and turn scales around 1 (10 %: commanded
-    velocities overstate the motion by about that much, Leung et al. 2011)."""
+    scale_std: float = 0.01
+    """Prior std of the odometry's speed and turn scales around 1 for measured wheel
+    motion (1 %: a wheel calibrated by UMBmark or a ruled line, thesis Sec. 4.2)."""
+    command_scale_std: float = 0.1
+    """... for odometry that holds velocity commands (``[source] odometry_is_commands``):
+    10 %, since commands overstate the motion by about that much (Leung et al. 2011)."""
     motion_floor_std: tuple[float, float] = (1e-4, 1e-4)
     """Smallest std (m, rad) of an odometry factor: a stop's zero motion is exact in
     the filter's model; the floor keeps the graph well conditioned."""
-    ambiguous_heading_std_rad: float = math.pi
-    """Heading std given to a beacon fix whose heading is ambiguous (flip) or unused."""
     max_iterations: int = 30
     relative_tolerance: float = 1e-6
     """Stop when an iteration lowers the graph's error by less than this fraction."""
@@ -223,12 +224,9 @@ class _Motion:
 
     def __init__(self, s: dict, cal, p: EKFParams):
         self.cal = np.asarray(cal, dtype=float)
+        self.steps = s
         self.track = dead_reckoning(s, self.cal)
-        self.shifted = []
-        for j, h in enumerate(_CAL_STEP):
-            c = self.cal.copy()
-            c[j] += h
-            self.shifted.append(dead_reckoning(s, c))
+        self._shifted: list | None = None
         tr = self.track
         dth = np.diff(tr[:, 2])
         m = tr[:-1, 2] + 0.5 * dth
@@ -243,15 +241,24 @@ class _Motion:
         ])  # fmt: skip
         self.prefix = np.vstack([np.zeros(9), np.cumsum(terms, axis=0)])
 
-    def relative(self, a, b) -> tuple[np.ndarray, np.ndarray]:
-        """Relative poses (n, 3) from index a to b and their Jacobians (n, 3, 3) in C."""
+    def relative(self, a, b) -> np.ndarray:
+        """Relative poses (n, 3) from step index a to b."""
+        return _relative(self.track, np.atleast_1d(a), np.atleast_1d(b))
+
+    def jacobian(self, a, b) -> np.ndarray:
+        """Jacobians (n, 3, 3) of :meth:`relative` in C, by finite differences."""
+        if self._shifted is None:
+            self._shifted = []
+            for j, h in enumerate(_CAL_STEP):
+                c = self.cal.copy()
+                c[j] += h
+                self._shifted.append(dead_reckoning(self.steps, c))
         a, b = np.atleast_1d(a), np.atleast_1d(b)
         r = _relative(self.track, a, b)
-        J = np.stack(
-            [(_relative(t, a, b) - r) / h for t, h in zip(self.shifted, _CAL_STEP, strict=True)],
+        return np.stack(
+            [(_relative(t, a, b) - r) / h for t, h in zip(self._shifted, _CAL_STEP, strict=True)],
             axis=2,
         )
-        return r, J
 
     def covariance(self, a, b) -> np.ndarray:
         """Covariance (n, 3, 3) of the motion from a to b, in the frame of pose a.
@@ -352,7 +359,9 @@ class _GraphBuilder:
     def priors(self, pose0) -> list:
         g, ep, p = _gtsam(), self.ekf_params, self.p
         sd = [ep.initial_xy_std_m, ep.initial_xy_std_m, ep.initial_theta_std_rad]
-        c_sd = [ep.initial_bias_std_rad_s, p.scale_std, p.scale_std]
+        commands = (self.meta.get("source") or {}).get("odometry_is_commands")
+        k_sd = p.command_scale_std if commands else p.scale_std
+        c_sd = [ep.initial_bias_std_rad_s, k_sd, k_sd]
         return [
             g.PriorFactorPose2(_X(0), g.Pose2(*pose0), _gaussian(np.diag(np.square(sd)))),
             g.PriorFactorVector(_c_key(), self.cal0, _gaussian(np.diag(np.square(c_sd)))),
@@ -434,16 +443,36 @@ class _GraphBuilder:
         z_th, ambiguous = _resolve_heading(
             float(d["theta"]), predicted.theta(), ekf_th_var, vth, ep
         )
+        R = np.diag([vx, vy, vth]) * bn["var_factor"]
         if ambiguous or not ep.use_beacon_heading:
-            vth = self.p.ambiguous_heading_std_rad**2
-        z = g.Pose2(zx, zy, z_th)
-        c, s = math.cos(z_th), math.sin(z_th)
-        Rw = np.diag([vx, vy, vth]) * bn["var_factor"]
-        Rot = np.array([[c, s, 0.0], [-s, c, 0.0], [0.0, 0.0, 1.0]])
-        Cs = Rot @ Rw @ Rot.T  # in the sensor's own frame (Pose2 tangent)
-        Ad = T.AdjointMap()
-        Cb = Ad @ Cs @ Ad.T
-        return [g.PriorFactorPose2(_X(key), z.compose(T.inverse()), _robust(Cb, self.p.huber_k))]
+            return [g.CustomFactor(_robust(R[:2, :2], self.p.huber_k), [_X(key)],
+                                   _fix_error(T, zx, zy, None))]  # fmt: skip
+        return [g.CustomFactor(_robust(R, self.p.huber_k), [_X(key)], _fix_error(T, zx, zy, z_th))]
+
+
+def _fix_error(T, zx: float, zy: float, z_th: float | None):
+    """Error of a beacon fix on pose X: the sensor's room position (and heading, unless
+    None) at X composed with ``T`` (mount and motion since the keyframe), against the fix.
+
+    In the room frame, where the fix's variances are stated; a Pose2 prior's error would
+    be Logmap(z^-1 x), whose position part a large heading error turns and stretches.
+    """
+    tx, ty, tth = T.x(), T.y(), T.theta()
+
+    def error(this, values, H):
+        x = values.atPose2(this.keys()[0])
+        c, s = math.cos(x.theta()), math.sin(x.theta())
+        ox, oy = c * tx - s * ty, s * tx + c * ty  # the lever arm in the room frame
+        e = [x.x() + ox - zx, x.y() + oy - zy]
+        J = [[c, -s, -oy], [s, c, ox]]
+        if z_th is not None:
+            e.append(math.remainder(x.theta() + tth - z_th, 2 * math.pi))
+            J.append([0.0, 0.0, 1.0])
+        if H is not None:
+            H[0] = np.array(J)
+        return np.array(e)
+
+    return error
 
 
 def _bias_error(mean_rad_s: float):
@@ -490,7 +519,6 @@ class BatchSmoother(Estimator):
     """
 
     uses_landmark_map = True
-    offline = True
 
     def __init__(self, robot=None, meta=None, params: GraphParams | None = None, landmarks=None):
         super().__init__(robot, meta)
@@ -563,7 +591,12 @@ class BatchSmoother(Estimator):
         kposes = np.array([[values.atPose2(_X(k)).x(), values.atPose2(_X(k)).y(),
                             values.atPose2(_X(k)).theta()] for k in range(len(keys))])  # fmt: skip
         kcov = np.array([marg.marginalCovariance(_X(k)) for k in range(len(keys))])
-        out = _carry(motion, keys, kposes, kcov, t_pose, t_out)
+        pose, P = _carry(motion, keys, kposes, kcov, t_pose, t_out)
+        out = pd.DataFrame(
+            np.column_stack([t_out, pose, P[:, 0, 0], P[:, 0, 1], P[:, 0, 2],
+                             P[:, 1, 1], P[:, 1, 2], P[:, 2, 2]]),
+            columns=["t", "x", "y", "theta", *COV_COLUMNS],
+        )  # fmt: skip
         self.solve_s = time.perf_counter() - tic
         return out
 
@@ -573,7 +606,7 @@ class BatchSmoother(Estimator):
         graph = g.NonlinearFactorGraph()
         for f in builder.priors(self._pose0):
             graph.add(f)
-        r, J = motion.relative(keys[:-1], keys[1:])
+        r, J = motion.relative(keys[:-1], keys[1:]), motion.jacobian(keys[:-1], keys[1:])
         cov = motion.covariance(keys[:-1], keys[1:])
         for k in range(len(keys) - 1):
             graph.add(builder.odometry(k, k + 1, r[k], J[k], cov[k], cal))
@@ -585,7 +618,7 @@ class BatchSmoother(Estimator):
             t = np.array([r[0] for r in readings]) - lat
             i = np.maximum(np.searchsorted(t_pose, t + 1e-9, side="right") - 1, 0)
             k = np.searchsorted(keys, i, side="right") - 1
-            off, _ = motion.relative(keys[k], i)
+            off = motion.relative(keys[k], i)
             seen: set = set()
             for rd, kk, o in zip(readings, k, off, strict=True):
                 target = (int(kk), rd[1], _target(rd))
@@ -640,12 +673,12 @@ def _standstill_runs(still, gap_s: float) -> list[list]:
     return runs
 
 
-def _carry(motion: _Motion, keys, kposes, kcov, t_pose, t_out) -> pd.DataFrame:
-    """Each output instant's pose and covariance, carried from the last keyframe before it
-    by the dead-reckoned motion (its covariance added); world-frame covariance."""
+def _carry(motion: _Motion, keys, kposes, kcov, t_pose, t_out) -> tuple[np.ndarray, np.ndarray]:
+    """Each output instant's pose (n, 3) and covariance (n, 3, 3, room frame), carried
+    from the last keyframe before it by the dead-reckoned motion (its covariance added)."""
     i = np.clip(np.searchsorted(t_pose, t_out + 1e-9, side="right") - 1, 0, len(t_pose) - 1)
     k = np.searchsorted(keys, i, side="right") - 1
-    rel, _ = motion.relative(keys[k], i)
+    rel = motion.relative(keys[k], i)
     Q = motion.covariance(keys[k], i)
     th = kposes[k, 2]
     c, s = np.cos(th), np.sin(th)
@@ -658,10 +691,7 @@ def _carry(motion: _Motion, keys, kposes, kcov, t_pose, t_out) -> pd.DataFrame:
     F[:, 0, 2] = -(y - kposes[k, 1])
     F[:, 1, 2] = x - kposes[k, 0]
     P = F @ Pk @ F.transpose(0, 2, 1) + R @ Q @ R.transpose(0, 2, 1)
-    rows = np.column_stack([t_out, x, y, theta, P[:, 0, 0], P[:, 0, 1], P[:, 0, 2],
-                            P[:, 1, 1], P[:, 1, 2], P[:, 2, 2]])  # fmt: skip
-    frame = pd.DataFrame(rows, columns=["t", "x", "y", "theta", *COV_COLUMNS])
-    return frame
+    return np.column_stack([x, y, theta]), P
 
 
 # --- incremental ------------------------------------------------------------------------------
@@ -675,7 +705,8 @@ class ISAM2Smoother(BatchSmoother):
     keyframe's estimate carried by the dead-reckoned motion since.
     """
 
-    offline = False
+    def result(self, frame: pd.DataFrame) -> pd.DataFrame:
+        return frame  # online: the rows as they were reported
 
     def start(self, t_s, pose0, cov0=None):
         super().start(t_s, pose0, cov0)
@@ -721,7 +752,7 @@ class ISAM2Smoother(BatchSmoother):
         travel = float(np.abs(s["dP"]).sum())
         turn = float(np.abs(s["w"] * s["dt"]).sum())
         if n and (travel >= gp.keyframe_travel_m or turn >= gp.keyframe_turn_rad):
-            r, J = motion.relative(0, n)
+            r, J = motion.relative(0, n), motion.jacobian(0, n)
             cov = motion.covariance(0, n)
             graph.add(self.builder.odometry(self._key, self._key + 1, r[0], J[0], cov[0],
                                             self._cal))  # fmt: skip
@@ -738,7 +769,7 @@ class ISAM2Smoother(BatchSmoother):
         t = rd[0] - (self.builder.latency_s if rd[1] == "beacon" else 0.0)
         t_steps = s["t"]
         i = int(np.searchsorted(t_steps, t + 1e-9, side="right")) if n else 0
-        off = _pose(g, motion.relative(0, i)[0][0]) if n else g.Pose2()
+        off = _pose(g, motion.relative(0, i)[0]) if n else g.Pose2()
         target = (rd[1], _target(rd))
         if not (gp.one_reading_per_keyframe and target in self._seen):
             self._seen.add(target)
@@ -756,7 +787,7 @@ class ISAM2Smoother(BatchSmoother):
         self._cal = self.isam.calculateEstimateVector(_c_key())
         self._cache = None
 
-    def _current(self) -> pd.DataFrame:
+    def _current(self) -> tuple[np.ndarray, np.ndarray]:
         stamp = (len(self.recorder.steps), self.updates, self.t_s)
         if getattr(self, "_now", (None,))[0] == stamp:
             return self._now[1]
@@ -770,10 +801,8 @@ class ISAM2Smoother(BatchSmoother):
 
     @property
     def pose(self):
-        return self._current()[["x", "y", "theta"]].to_numpy()[0]
+        return self._current()[0][0]
 
     @property
     def cov(self):
-        r = self._current().iloc[0]
-        return np.array([[r.cov_xx, r.cov_xy, r.cov_xt], [r.cov_xy, r.cov_yy, r.cov_yt],
-                         [r.cov_xt, r.cov_yt, r.cov_tt]])  # fmt: skip
+        return self._current()[1][0]
