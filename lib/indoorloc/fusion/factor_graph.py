@@ -59,10 +59,16 @@ _CAL_STEP = (1e-4, 1e-4, 1e-4)
 factor's Jacobian in ``C``."""
 
 
-def _gtsam():
-    import gtsam  # kept out of ``import indoorloc``: imported on first use
+_GTSAM = []
 
-    return gtsam
+
+def _gtsam():
+    """The gtsam module, imported on first use (kept out of ``import indoorloc``)."""
+    if not _GTSAM:
+        import gtsam
+
+        _GTSAM.append(gtsam)
+    return _GTSAM[0]
 
 
 def _X(k):
@@ -730,6 +736,7 @@ class ISAM2Smoother(BatchSmoother):
                                        + [self.front.params.initial_theta_std_rad]))  # fmt: skip
         self._cal = self.builder.cal0.copy()
         self._cache = None
+        self._now = None
         self.updates = 0
         self.factors = graph.size()
 
@@ -788,21 +795,32 @@ class ISAM2Smoother(BatchSmoother):
         self._cache = None
 
     def _current(self) -> tuple[np.ndarray, np.ndarray]:
-        stamp = (len(self.recorder.steps), self.updates, self.t_s)
-        if getattr(self, "_now", (None,))[0] == stamp:
-            return self._now[1]
-        s, motion = self._since_key()
-        n = len(s["t"])
-        t = np.array([self.t_s])
-        t_pose = np.concatenate([[-math.inf], s["t"]]) if n else np.array([-math.inf])
-        now = _carry(motion, np.array([0]), self._kpose[None], self._kcov[None], t_pose, t)
-        self._now = (stamp, now)
-        return now
+        """Pose and room-frame covariance now: the last reported ones (or, after an
+        update, the keyframe's) carried by the steps since, so a message costs its own
+        steps, not all those since the keyframe."""
+        n, now = len(self.recorder.steps), self._now
+        if now is not None and now[:2] == (n, self.updates):
+            return now[2], now[3]
+        if now is None or now[1] != self.updates:
+            R = _rot3(self._kpose[2])[0]
+            base, pose, P = self._key_step, self._kpose, R @ self._kcov @ R.T
+        else:
+            base, pose, P = now[0], now[2], now[3]
+        if n > base:
+            s = _step_arrays(self.recorder.steps, base)
+            motion = _Motion(s, self._cal, self.front.params)
+            R = _rot3(pose[2])[0]
+            t_pose = np.concatenate([[-math.inf], s["t"]])
+            p, Pn = _carry(motion, np.array([0]), pose[None], (R.T @ P @ R)[None], t_pose,
+                           np.array([math.inf]))  # fmt: skip
+            pose, P = p[0], Pn[0]
+        self._now = (n, self.updates, pose, P)
+        return pose, P
 
     @property
     def pose(self):
-        return self._current()[0][0]
+        return self._current()[0].copy()
 
     @property
     def cov(self):
-        return self._current()[1][0]
+        return self._current()[1].copy()
