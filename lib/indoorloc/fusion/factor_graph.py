@@ -50,7 +50,7 @@ import numpy as np
 import pandas as pd
 
 from .base import COV_COLUMNS, Estimator, method_class, register_method
-from .ekf import EKFParams, sensor_mount
+from .ekf import EKFParams, process_noise, sensor_mount, unicycle_step
 
 __all__ = ["BatchSmoother", "GraphParams", "ISAM2Smoother", "sensor_model"]
 
@@ -796,8 +796,9 @@ class ISAM2Smoother(BatchSmoother):
 
     def _current(self) -> tuple[np.ndarray, np.ndarray]:
         """Pose and room-frame covariance now: the last reported ones (or, after an
-        update, the keyframe's) carried by the steps since, so a message costs its own
-        steps, not all those since the keyframe."""
+        update, the keyframe's) carried by the steps since, one at a time, so a message
+        costs its own steps, not all those since the keyframe (the same propagation as
+        :class:`_Motion`'s sums, step by step)."""
         n, now = len(self.recorder.steps), self._now
         if now is not None and now[:2] == (n, self.updates):
             return now[2], now[3]
@@ -806,14 +807,17 @@ class ISAM2Smoother(BatchSmoother):
             base, pose, P = self._key_step, self._kpose, R @ self._kcov @ R.T
         else:
             base, pose, P = now[0], now[2], now[3]
-        if n > base:
-            s = _step_arrays(self.recorder.steps, base)
-            motion = _Motion(s, self._cal, self.front.params)
-            R = _rot3(pose[2])[0]
-            t_pose = np.concatenate([[-math.inf], s["t"]])
-            p, Pn = _carry(motion, np.array([0]), pose[None], (R.T @ P @ R)[None], t_pose,
-                           np.array([math.inf]))  # fmt: skip
-            pose, P = p[0], Pn[0]
+        b, kv, kw = self._cal
+        x = np.array([*pose, b])
+        for _t, dt, dP, w, gyro, q_th, *_ in self.recorder.steps[base:n]:
+            # one step at a time, P <- F P F^T + Q (the filter's own step and noise)
+            w = w if gyro else kw * w
+            x_new, F, g = unicycle_step(x, dt, kv * dP, w, bool(gyro))
+            Q = process_noise(self.front.params, x, x_new, dt, kv * dP, q_th, g)
+            F3 = F[:3, :3]
+            P = F3 @ P @ F3.T + Q[:3, :3]
+            x = x_new
+        pose = x[:3]
         self._now = (n, self.updates, pose, P)
         return pose, P
 
