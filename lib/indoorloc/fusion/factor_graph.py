@@ -785,6 +785,8 @@ class ISAM2Smoother(BatchSmoother):
         for j in self.builder.landmarks_added:
             if not self.isam.valueExists(_L(j)) and not values.exists(_L(j)):
                 values.insert(_L(j), np.array(self.front.landmarks[j], dtype=float))
+        if graph.size() == 0:
+            return  # a reading thinned out at this keyframe: nothing new to solve
         self.isam.update(graph, values)
         self.updates += 1
         self.factors += graph.size()
