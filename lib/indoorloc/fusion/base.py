@@ -42,6 +42,7 @@ __all__ = [
     "estimate_frame",
     "localize",
     "make",
+    "method_class",
     "method_names",
     "method_summary",
     "register_method",
@@ -99,6 +100,14 @@ class Estimator(ABC):
     def cov(self) -> np.ndarray:
         """Pose covariance (3, 3); NaN where a method keeps none (e.g. plain odometry)."""
         return np.full((3, 3), np.nan)
+
+    def result(self, frame: pd.DataFrame) -> pd.DataFrame:
+        """The estimate table :func:`localize` returns, given the online rows ``frame``.
+
+        The online rows themselves; an offline method (a smoother that needs the whole
+        log, :mod:`~indoorloc.fusion.factor_graph`) replaces them with its solution.
+        """
+        return frame
 
     def process(self, msg: Message) -> bool:
         """Apply one message; return whether it was used."""
@@ -161,6 +170,14 @@ def method_names() -> list[str]:
     return sorted(_METHODS)
 
 
+def method_class(name: str) -> Callable[..., Estimator]:
+    """The class registered as ``name``."""
+    try:
+        return _METHODS[name]
+    except KeyError:
+        raise KeyError(f"no method {name!r}; known: {', '.join(method_names())}") from None
+
+
 def method_summary(name: str) -> str:
     """First line of a registered method's docstring (for ``indoorloc localize --list``)."""
     lines = (_METHODS[name].__doc__ or "").strip().splitlines()
@@ -169,10 +186,7 @@ def method_summary(name: str) -> str:
 
 def make(name: str, log: Log | None = None, **kwargs) -> Estimator:
     """Build method ``name`` for ``log`` (robot parameters and mounts from its meta)."""
-    try:
-        cls = _METHODS[name]
-    except KeyError:
-        raise KeyError(f"no method {name!r}; known: {', '.join(method_names())}") from None
+    cls = method_class(name)
     if log is not None:
         _check_streams(name, cls.requires_streams, log)
     robot = (log.robot if log is not None else None) or PIONEER_3DX
@@ -244,11 +258,10 @@ def localize(
                     health[-1] = code
             else:
                 rows.append(row)
-                health.append(code)
     frame = estimate_frame(rows)
     if take_health:
         frame["health"] = health
-    return frame
+    return est.result(frame)
 
 
 def replay_order(est: Estimator) -> tuple[str, ...] | None:
