@@ -42,6 +42,7 @@ CONVERTED_PAGES = (
     "notebooks/gyrodometry",
     "notebooks/northstar_fusion",
     "notebooks/consistent_filter",
+    "notebooks/whole_log",
     "notebooks/navigation",
     "notebooks/experiments",
     "notebooks/reproduction",
