@@ -6,6 +6,9 @@ the numbers differ: :class:`BatchEKF` keeps ``x`` as (M, 4) and ``P`` as (M, 4, 
 applies each message to all M filters with one numpy call per equation. The result
 equals M separate :class:`~indoorloc.fusion.ekf.EKF` runs (tested to 1e-9).
 
+The motion input is the EKF's (:class:`~indoorloc.fusion.motion_input.MotionInput`),
+whose arithmetic works on the M runs' arrays as it does on one run's floats.
+
 Covered: wheels (ticks or speeds) or odometry, gyro with the zero-rate update, beacon
 fixes (mount, ``var_*`` columns or :class:`~indoorloc.fusion.ekf.BeaconNoise`,
 heading-flip hypotheses, gating, Joseph form), the log's ``[calibration]``. Not

@@ -59,10 +59,10 @@ import pandas as pd
 from ..logs import Log
 from .base import register_method
 from .ekf import (
+    EKF,
     SCALE_EKF_PARAMS,
     EKFParams,
     OdometryScaleParams,
-    ScaleEKF,
     _StatePassingEKF,
     beacon_model,
     sensor_mount,
@@ -141,15 +141,20 @@ def marker_map(meta: dict) -> dict[int, tuple[np.ndarray, np.ndarray]]:
 
 
 @register_method("ekf_marker")
-class MarkerMapEKF(ScaleEKF):
-    """:class:`~indoorloc.fusion.ekf.ScaleEKF` plus each fiducial marker's map error as
-    three states, so that a marker's repeated sightings are not independent fixes.
+class MarkerMapEKF(EKF):
+    """``ekf_scale`` plus each fiducial marker's map error as three states.
+
+    So that a marker's repeated sightings are not independent fixes; ``ekf_scale`` is
+    the EKF with its ``odometry_scales`` block.
 
     Parameters
     ----------
-    robot, meta, params, landmarks, odometry_scale
-        As for :class:`~indoorloc.fusion.ekf.ScaleEKF`; the marker map comes from
+    robot, meta, params, landmarks
+        As for :class:`~indoorloc.fusion.ekf.EKF` (``params`` defaults to
+        :data:`~indoorloc.fusion.ekf.SCALE_EKF_PARAMS`); the marker map comes from
         ``meta`` (:func:`marker_map`).
+    odometry_scale : OdometryScaleParams
+        The ``odometry_scales`` block's settings.
     errors : MarkerErrorParams
         The split of each sighting's stated error, and the errors' correlation time.
     """
@@ -157,7 +162,13 @@ class MarkerMapEKF(ScaleEKF):
     def __init__(self, robot=None, meta=None, params=None, landmarks=None,
                  odometry_scale=None, errors: MarkerErrorParams | None = None):  # fmt: skip
         self.errors = errors or MarkerErrorParams()
-        super().__init__(robot, meta, params or SCALE_EKF_PARAMS, landmarks, odometry_scale)
+        super().__init__(
+            robot,
+            meta,
+            params or SCALE_EKF_PARAMS,
+            landmarks,
+            blocks=(odometry_scale or OdometryScaleParams(),),
+        )
         self.markers = marker_map(self.meta)
         self.i_marker = {j: self.n_state + 3 * k for k, j in enumerate(sorted(self.markers))}
         self.n_state += 3 * len(self.markers)
@@ -166,12 +177,11 @@ class MarkerMapEKF(ScaleEKF):
 
     def start(self, t_s: float, pose0, cov0=None) -> None:
         super().start(t_s, pose0, cov0)
-        x, P = np.array(self.kf.x), np.array(self.kf.P)
-        x[7:] = 0.0  # ScaleEKF starts every state past the bias at a scale of 1
+        P = np.array(self.kf.P)
         shared = 1.0 - self.errors.white_frac
         for j, i in self.i_marker.items():
             P[i : i + 3, i : i + 3] = shared * self.markers[j][1]
-        self.kf.x, self.kf.P = x, P
+        self.kf.P = P
 
     def marker_error(self, marker_id: int) -> np.ndarray:
         """Current estimate of marker ``marker_id``'s map error (x_m, y_m, theta_rad)."""

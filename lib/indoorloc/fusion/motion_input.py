@@ -100,15 +100,18 @@ class MotionInput:
 
     def reset(self, t_s: float) -> None:
         """Start at ``t_s``: no reference count, speeds zero, not known to stand still."""
-        self.t_sample_s = t_s
-        """End of the last motion interval (the start time before any sample)."""
+        self._set_sample_time(t_s)
         self._t_step = t_s
         self._ticks = None
         self.v_m_s = self.w_rad_s = self.abs_speed_m_s = 0.0
         self.still = False
         self._v_l = self._v_r = 0.0
-        self._applied = (0.0, 0.0)  # wheel travel the steps applied since the last sample
         self._pending = None  # a gap's travel not yet applied
+
+    def _set_sample_time(self, t_s: float) -> None:
+        self.t_sample_s = t_s
+        """End of the last motion interval (the start time before any sample)."""
+        self._hold_until_s = t_s + self.wheel_timeout_s
 
     def _claim(self, stream: str) -> bool:
         if self.stream is None:
@@ -122,7 +125,7 @@ class MotionInput:
         None for the other motion stream, for the first count (a reference only) and
         for a count stamped like the one before it (its travel joins the next interval).
         """
-        if not self._claim("wheels"):
+        if self.stream != "wheels" and not self._claim("wheels"):
             return None
         cal, dt = self.calibration, t_s - self.t_sample_s
         if "ticks_left" in data and "ticks_right" in data:
@@ -130,7 +133,8 @@ class MotionInput:
             prev = self._ticks
             if prev is None or dt <= 0.0:
                 if prev is None:
-                    self._ticks, self.t_sample_s = (tl, tr), t_s
+                    self._ticks = (tl, tr)
+                    self._set_sample_time(t_s)
                 return None
             self._ticks = (tl, tr)
             dl = (tl - prev[0]) * self.robot.metres_per_tick_left
@@ -158,7 +162,7 @@ class MotionInput:
         The robot computed ``omega`` with its nominal wheelbase, so that is the one
         used to split ``v`` back into wheel speeds before the corrections apply.
         """
-        if not self._claim("odometry"):
+        if self.stream != "odometry" and not self._claim("odometry"):
             return None
         cal, dt = self.calibration, t_s - self.t_sample_s
         vl, vr = wheel_velocities(data["v"], data["omega"], self.robot.wheelbase_m)
@@ -180,15 +184,17 @@ class MotionInput:
     # --- per step ----------------------------------------------------------------------
     def _hold(self, t_s, dt, vl, vr, du_l, du_r, still) -> None:
         """Hold a sample's (calibrated) wheel speeds; after a gap, queue what is owed."""
-        step_dt = max(0.0, t_s - self._t_step)  # the step to t_s, at the new speeds
         if dt > self.wheel_timeout_s:
-            owed_l = du_l - self._applied[0] - vl * step_dt
-            owed_r = du_r - self._applied[1] - vr * step_dt
+            # the steps since the last sample held its speeds up to the timeout; the step
+            # to t_s will move at the new ones; the rest of the interval's travel is owed
+            held = max(0.0, min(self._t_step, self._hold_until_s) - self.t_sample_s)
+            step_dt = max(0.0, t_s - self._t_step)
+            owed_l = du_l - self._v_l * held - vl * step_dt
+            owed_r = du_r - self._v_r * held - vr * step_dt
+            if self._pending is not None:  # an earlier gap's, not yet stepped
+                owed_l, owed_r = owed_l + self._pending[0], owed_r + self._pending[1]
             self._pending = (owed_l, owed_r)
-            self._applied = (-vl * step_dt - owed_l, -vr * step_dt - owed_r)
-        else:
-            self._applied = (-vl * step_dt, -vr * step_dt)
-        self.t_sample_s = t_s
+        self.t_sample_s, self._hold_until_s = t_s, t_s + self.wheel_timeout_s
         self._v_l, self._v_r = vl, vr
         self.v_m_s = 0.5 * (vl + vr)
         self.w_rad_s = (vr - vl) / self.wheelbase_m
@@ -198,11 +204,11 @@ class MotionInput:
     @property
     def stale(self) -> bool:
         """Whether the last step ended past the timeout since the last motion sample."""
-        return self._t_step - self.t_sample_s > self.wheel_timeout_s
+        return self._t_step > self._hold_until_s
 
     def is_still(self, t_s: float):
         """Whether the robot is known to stand still at ``t_s`` (not after a timeout)."""
-        return self.still if t_s - self.t_sample_s <= self.wheel_timeout_s else False
+        return self.still if t_s <= self._hold_until_s else False
 
     def step(self, t_s: float):
         """Motion from the last step to ``t_s``, or None when no time passed.
@@ -222,19 +228,15 @@ class MotionInput:
         dt = t_s - self._t_step
         if dt <= 0.0:
             return None
-        held = self.t_sample_s + self.wheel_timeout_s - self._t_step
-        self._t_step = t_s
-        if held >= dt and self._pending is None:  # the ordinary case
-            al, ar = self._applied
-            self._applied = (al + self._v_l * dt, ar + self._v_r * dt)
+        if t_s <= self._hold_until_s and self._pending is None:  # the ordinary case
+            self._t_step = t_s
             return dt, self.v_m_s * dt, self.w_rad_s, self.abs_speed_m_s * dt, self.still
-        held = min(dt, max(0.0, held))
+        held = min(dt, max(0.0, self._hold_until_s - self._t_step))
+        self._t_step = t_s
         du_l, du_r = self._v_l * held, self._v_r * held
         if self._pending is not None:
             du_l, du_r = du_l + self._pending[0], du_r + self._pending[1]
             self._pending = None
-        al, ar = self._applied
-        self._applied = (al + du_l, ar + du_r)
         still = self.still if held >= dt else False
         return (
             dt,

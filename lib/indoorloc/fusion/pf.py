@@ -8,11 +8,12 @@ particle filter can. This one is augmented Monte Carlo localization (Thrun, Burg
 and Fox 2005, Table 8.3):
 
 * particles (x, y, theta) start uniform over the floor when no prior is given;
-* motion: the wheels' travel and the gyro's (bias-corrected) turn, corrected by the
-  log's ``[calibration]`` table as the EKF corrects them, accumulated in
-  plain floats between measurements and applied to all particles at once with noise of
-  the accumulated variance (vectorised numpy: one draw per measurement, not per
-  50 Hz sample);
+* motion: the wheels' travel from the motion input every estimator shares
+  (:class:`~indoorloc.fusion.motion_input.MotionInput`) and the gyro's (bias-corrected)
+  turn, corrected by the log's ``[calibration]`` table as the EKF corrects them,
+  accumulated in plain floats between measurements and applied to all particles at
+  once with noise of the accumulated variance (vectorised numpy: one draw per
+  measurement, not per 50 Hz sample);
 * weights: beacon fixes (position and heading, noise from
   :class:`~indoorloc.fusion.ekf.BeaconNoise`, heading-flip hypotheses as a mixture)
   and landmark range/bearing, each mixed with a small uniform outlier density so that

@@ -19,19 +19,19 @@ import pandas as pd
 from ..geometry import wrap_angle
 from ..logs import Log
 from .base import COV_COLUMNS, localize, make
-from .ekf import FilterpyEKF
 
 __all__ = ["smooth"]
 
 
 def smooth(log: Log, method: str = "ekf_scale", **kwargs) -> pd.DataFrame:
-    """Fixed-interval smoothed poses of ``log`` from ``method`` (a :class:`FilterpyEKF`).
+    """Fixed-interval smoothed poses of ``log`` from ``method`` (an EKF on filterpy's
+    state vector: ``dense``, as every EKF with state blocks is).
 
     Returns an estimate table (t, x, y, theta, covariance) with one row per prediction
     step of the filter, like :func:`~indoorloc.fusion.localize`'s.
     """
     est = make(method, log, **kwargs)
-    if not isinstance(est, FilterpyEKF):
+    if not getattr(est, "dense", False):
         raise ValueError(f"smooth needs a filterpy-based EKF, not {method!r}")
     steps: list[tuple] = []
     predict = est._predict
