@@ -111,7 +111,8 @@ class MotionInput:
     def _set_sample_time(self, t_s: float) -> None:
         self.t_sample_s = t_s
         """End of the last motion interval (the start time before any sample)."""
-        self._hold_until_s = t_s + self.wheel_timeout_s
+        self.hold_until_s = t_s + self.wheel_timeout_s
+        """Until when the last sample's speeds are held (then the input is stale)."""
 
     def _claim(self, stream: str) -> bool:
         if self.stream is None:
@@ -187,14 +188,14 @@ class MotionInput:
         if dt > self.wheel_timeout_s:
             # the steps since the last sample held its speeds up to the timeout; the step
             # to t_s will move at the new ones; the rest of the interval's travel is owed
-            held = max(0.0, min(self._t_step, self._hold_until_s) - self.t_sample_s)
+            held = max(0.0, min(self._t_step, self.hold_until_s) - self.t_sample_s)
             step_dt = max(0.0, t_s - self._t_step)
             owed_l = du_l - self._v_l * held - vl * step_dt
             owed_r = du_r - self._v_r * held - vr * step_dt
             if self._pending is not None:  # an earlier gap's, not yet stepped
                 owed_l, owed_r = owed_l + self._pending[0], owed_r + self._pending[1]
             self._pending = (owed_l, owed_r)
-        self.t_sample_s, self._hold_until_s = t_s, t_s + self.wheel_timeout_s
+        self.t_sample_s, self.hold_until_s = t_s, t_s + self.wheel_timeout_s
         self._v_l, self._v_r = vl, vr
         self.v_m_s = 0.5 * (vl + vr)
         self.w_rad_s = (vr - vl) / self.wheelbase_m
@@ -204,11 +205,11 @@ class MotionInput:
     @property
     def stale(self) -> bool:
         """Whether the last step ended past the timeout since the last motion sample."""
-        return self._t_step > self._hold_until_s
+        return self._t_step > self.hold_until_s
 
     def is_still(self, t_s: float):
         """Whether the robot is known to stand still at ``t_s`` (not after a timeout)."""
-        return self.still if t_s <= self._hold_until_s else False
+        return self.still if t_s <= self.hold_until_s else False
 
     def step(self, t_s: float):
         """Motion from the last step to ``t_s``, or None when no time passed.
@@ -228,10 +229,10 @@ class MotionInput:
         dt = t_s - self._t_step
         if dt <= 0.0:
             return None
-        if t_s <= self._hold_until_s and self._pending is None:  # the ordinary case
+        if t_s <= self.hold_until_s and self._pending is None:  # the ordinary case
             self._t_step = t_s
             return dt, self.v_m_s * dt, self.w_rad_s, self.abs_speed_m_s * dt, self.still
-        held = min(dt, max(0.0, self._hold_until_s - self._t_step))
+        held = min(dt, max(0.0, self.hold_until_s - self._t_step))
         self._t_step = t_s
         du_l, du_r = self._v_l * held, self._v_r * held
         if self._pending is not None:

@@ -347,7 +347,8 @@ class EKF(Estimator):
         self._advance(t_s)
         w = float(d["omega_z"]) / self.calibration["gyro_scale"]
         self._w_gyro, self._t_gyro = w, t_s
-        if self.motion.is_still(t_s):
+        m = self.motion
+        if m.still and t_s <= m.hold_until_s:  # m.is_still(t_s), inline on the hot path
             self._zero_rate_update(t_s, w)
 
     def _advance(self, t_s: float) -> None:
