@@ -258,6 +258,7 @@ def localize(
                     health[-1] = code
             else:
                 rows.append(row)
+                health.append(code)
     frame = estimate_frame(rows)
     if take_health:
         frame["health"] = health
