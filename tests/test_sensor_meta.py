@@ -14,7 +14,7 @@ from log_fixtures import make_valid_log
 
 from indoorloc.fusion import make, method_names
 from indoorloc.fusion.batch import BatchEKF, run_logs
-from indoorloc.fusion.ekf import EKF, ColouredBeaconEKF, EKFParams
+from indoorloc.fusion.ekf import EKF, EKFParams
 from indoorloc.fusion.gyrodometry import Gyrodometry, ThesisKFParams
 from indoorloc.fusion.methods import Method2
 from indoorloc.fusion.noise import per_second_var, resolve, with_sample_rates
@@ -115,8 +115,8 @@ def test_every_estimator_picks_the_stated_noise_up():
             assert p.gyro_rate_var_rad2_s == pytest.approx(4e-6)
             assert p.gyro_sample_std_rad_s == pytest.approx(2e-3 * math.sqrt(f))
             assert p.initial_bias_std_rad_s == 1e-3
-            if isinstance(est, ColouredBeaconEKF):
-                assert est.errors.xy.xy_std_m == 0.123
+            if "beacon_error" in est._block:  # ekf_coloured and ekf_coloured_thinned
+                assert est._block["beacon_error"].params.xy.xy_std_m == 0.123
         elif isinstance(est, ParticleFilter):
             p = est.params
             assert p.beacon.xy_std_m == 0.123 and p.landmark_bearing_std_rad == 0.04
@@ -133,7 +133,7 @@ def test_every_estimator_picks_the_stated_noise_up():
         else:
             continue
         seen.add(type(est).__name__)
-    assert {"EKF", "UKF", "ScaleEKF", "ParticleFilter", "Gyrodometry", "Method2"} <= seen
+    assert {"EKF", "UKF", "ParticleFilter", "Gyrodometry", "Method2"} <= seen  # ekf_* are EKFs
     assert BatchEKF(2, meta=with_sample_rates(log)).params.beacon.xy_std_m == 0.123
 
 
