@@ -9,3 +9,10 @@ figure (not through pyplot, so a glued figure shows once, under its caption) and
 :func:`indoorloc.plots.tables.table` formats a table (chosen columns, headers with units,
 three significant figures).
 """
+
+import numpy as np
+
+# A number glued into the prose (myst-nb's glue) is formatted from its plain-text repr,
+# and NumPy 2 writes a scalar as "np.float64(5.62)", which glue cannot read as a number:
+# the book's pages print scalars as NumPy 1.25 did.
+np.set_printoptions(legacy="1.25")
