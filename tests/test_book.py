@@ -237,7 +237,8 @@ def test_page_is_clean(site, browser, file):
     browser.execute_async_script(WAIT_FOR_MATHJAX)
     errors = _console_errors(browser)
     assert not errors, f"console errors: {errors[:3]}"
-    foreign = sorted({u for u in browser.execute_script(RESOURCES) if not u.startswith(site)})
+    served = (site, "data:", "blob:")  # inline data (an animation's frames) is no other site
+    foreign = sorted({u for u in browser.execute_script(RESOURCES) if not u.startswith(served)})
     assert not foreign, f"assets from another site: {foreign[:5]}"
     paragraphs = browser.execute_script(
         "const a = document.querySelector('article') || document.body;"

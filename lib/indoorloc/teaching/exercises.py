@@ -427,6 +427,7 @@ def check_adaptive_beacon(func, rng: np.random.Generator, result: CheckResult) -
     def library_update(pose, P, fix, mount, sigma):
         """Method2.on_beacon itself, for a fix whose two variances are sigma^2."""
         m2 = Method2(params=Method2Params(northstar_sigma_m=sigma, radius_m=1e9))
+        m2.start(0.0, np.array(pose, float))  # a started filter: its motion input is current
         m2._pose, m2.P, m2.mount = np.array(pose, float), np.array(P, float), np.array(mount)
         m2.home_xy_m = np.zeros(2)
         m2.on_beacon(0.0, fix)
