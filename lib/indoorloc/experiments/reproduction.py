@@ -75,6 +75,12 @@ def _fmt_range(lo: float, hi: float) -> str:
     return f"{lo:.3g}" if lo == hi else f"{lo:.3g}–{hi:.3g}"
 
 
+def _row(item, case, what, thesis, ours, verdict, why="") -> dict:
+    """One row of the scorecard."""
+    return {"item": item, "case": case, "what": what, "thesis": thesis, "ours": ours,
+            "verdict": verdict, "why": why}  # fmt: skip
+
+
 def table3_rows(table: dict) -> list[dict]:
     """Table 3's cells, each with our mean and 95 % interval over seeds (thesis reading)."""
     from .fusion_thesis import THESIS_TABLE3_PCT
@@ -106,15 +112,15 @@ def table3_rows(table: dict) -> list[dict]:
             if verdict == "disagrees":
                 reason = _DISAGREE_REASONS.get(ours_key) or _DISAGREE_REASONS.get(label, "")
             rows.append(
-                {
-                    "item": "Table 3",
-                    "case": label,
-                    "what": ours_key.replace("_", " "),
-                    "thesis": f"{_fmt_range(lo_t, hi_t)} %",
-                    "ours": f"{e['mean']:.3g} % [{lo:.3g}, {hi:.3g}]",
-                    "verdict": verdict,
-                    "why": reason,
-                }
+                _row(
+                    "Table 3",
+                    label,
+                    ours_key.replace("_", " "),
+                    f"{_fmt_range(lo_t, hi_t)} %",
+                    f"{e['mean']:.3g} % [{lo:.3g}, {hi:.3g}]",
+                    verdict,
+                    reason,
+                )
             )
     return rows
 
@@ -129,15 +135,15 @@ def table3_claims(table: dict) -> list[dict]:
         if "ekf" in claim:
             continue  # our filters' targets, not the thesis's claims
         rows.append(
-            {
-                "item": "Table 3, ranking",
-                "case": f"experiment {exp[-1]}",
-                "what": claim,
-                "thesis": "holds",
-                "ours": "holds" if ok else "does not hold",
-                "verdict": "reproduced" if ok else "disagrees",
-                "why": "" if ok else _DISAGREE_REASONS.get(f"experiment {exp[-1]}", ""),
-            }
+            _row(
+                "Table 3, ranking",
+                f"experiment {exp[-1]}",
+                claim,
+                "holds",
+                "holds" if ok else "does not hold",
+                "reproduced" if ok else "disagrees",
+                "" if ok else _DISAGREE_REASONS.get(f"experiment {exp[-1]}", ""),
+            )
         )
     return rows
 
@@ -154,15 +160,15 @@ def table2_rows(speed: dict) -> list[dict]:
             verdict = _verdict(key, e["min"], e["max"], lo_t, hi_t)
             reason = FITTED.get(key, _DISAGREE_REASONS["Table 2"] if verdict == "disagrees" else "")
             rows.append(
-                {
-                    "item": "Table 2",
-                    "case": f"{case} speed",
-                    "what": name,
-                    "thesis": f"{_fmt_range(lo_t, hi_t)} %",
-                    "ours": f"{_fmt_range(e['min'], e['max'])} %",
-                    "verdict": verdict,
-                    "why": reason,
-                }
+                _row(
+                    "Table 2",
+                    f"{case} speed",
+                    name,
+                    f"{_fmt_range(lo_t, hi_t)} %",
+                    f"{_fmt_range(e['min'], e['max'])} %",
+                    verdict,
+                    reason,
+                )
             )
     return rows
 
@@ -189,22 +195,17 @@ def northstar_rows(curve: dict) -> list[dict]:
     for what, thesis_m, ours_m in cases:
         key = ("Sec. 4.7", "Northstar", what)
         rows.append(
-            {
-                "item": "Sec. 4.7, Northstar",
-                "case": "position error",
-                "what": what,
-                "thesis": f"{100 * thesis_m:.3g} cm",
-                "ours": f"{100 * ours_m:.3g} cm",
-                "verdict": "fitted" if key in FITTED else "reproduced",
-                "why": FITTED.get(key, ""),
-            }
+            _row(
+                "Sec. 4.7, Northstar",
+                "position error",
+                what,
+                f"{100 * thesis_m:.3g} cm",
+                f"{100 * ours_m:.3g} cm",
+                "fitted" if key in FITTED else "reproduced",
+                FITTED.get(key, ""),
+            )
         )
     return rows
-
-
-def _built(item: str, what: str, thesis: str, ours: str, verdict: str = "built") -> dict:
-    return {"item": item, "case": "", "what": what, "thesis": thesis, "ours": ours,
-            "verdict": verdict, "why": ""}  # fmt: skip
 
 
 def scorecard(seeds: int = 8, executor=None) -> pd.DataFrame:
@@ -224,8 +225,9 @@ def scorecard(seeds: int = 8, executor=None) -> pd.DataFrame:
     rows = [*table2_rows(speed), *northstar_rows(curve), *table3_rows(table),
             *table3_claims(table)]  # fmt: skip
     rows.append(
-        _built(
+        _row(
             "Eq. 25-26, go to pose",
+            "",
             "random goals reached within 1 cm and 2°",
             "reaches its goals (no figure)",
             f"{nav['converged_fraction']:.0%} of {nav['trials']}",
