@@ -26,3 +26,4 @@ parts:
       - file: book/log_format
       - file: book/glossary
       - file: book/references
+      - file: genindex

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import subprocess
 import sys
 import time
@@ -231,8 +232,8 @@ def test_summary_page_shows_every_log_the_figures_and_why_a_log_failed(cli, logs
     code, _, _ = cli("report", "--summary", out)
     assert code == 0
     page = (out / "summary.html").read_text()
-    for name in ("run0", "run1", "run2", "broken"):
-        assert f"<td>{name}</td>" in page
+    cells = re.findall(r"<td[^>]*>([^<]*)</td>", page)
+    assert {"run0", "run1", "run2", "broken"} <= {c.strip() for c in cells}
     assert page.count("<svg") == 2  # error per log, NEES per log
     assert "Failed logs" in page and "gyro.csv:5: t: not a number: 'abc'" in page
     assert "<script" not in page and 'src="http' not in page

@@ -156,6 +156,16 @@ return Array.from(article.querySelectorAll('img'))
     .map(i => i.getAttribute('src'));
 """
 
+# Caption numbers of figures that hold a table and no image (they should read "Table").
+TABLE_CAPTION_NUMBERS = """
+const article = document.querySelector('article') || document.body;
+return Array.from(article.querySelectorAll('figure'))
+    .filter(f => f.querySelector('table') && !f.querySelector('img'))
+    .map(f => f.querySelector('.caption-number'))
+    .filter(n => n !== null)
+    .map(n => n.textContent.trim());
+"""
+
 # Lines of each code cell whose input the reader sees (not removed, not folded away).
 VISIBLE_INPUT_LINES = """
 return Array.from(document.querySelectorAll('.cell'))
@@ -259,6 +269,9 @@ def test_figures_are_captioned_and_code_is_short(site, browser, file):
     browser.get(f"{site}/{file}.html")
     loose = browser.execute_script(UNCAPTIONED_IMAGES)
     assert not loose, f"images outside a captioned figure: {loose}"
+    numbers = browser.execute_script(TABLE_CAPTION_NUMBERS)
+    misnamed = [n for n in numbers if not n.startswith("Table")]
+    assert not misnamed, f"tables numbered as figures: {misnamed}"
     lengths = browser.execute_script(VISIBLE_INPUT_LINES)
     long = [n for n in lengths if n > MAX_VISIBLE_CELL_LINES]
     assert not long, f"visible code cells of {long} lines (at most {MAX_VISIBLE_CELL_LINES})"
@@ -288,3 +301,22 @@ def test_a_nameless_script_is_listed_once():
     ]
     kept = unique_scripts(scripts)
     assert [js.attributes.get("body") for js in kept] == [None, body, "const other = 1"]
+
+
+def test_the_index_lists_the_glossary_and_the_chapters_topics(site, browser):
+    browser.get(f"{site}/genindex.html")
+    entries = browser.execute_script(
+        "return Array.from(document.querySelectorAll('article table.indextable a'))"
+        ".map(a => [a.innerText.trim(), a.getAttribute('href')])"
+    )
+    names = {name for name, _ in entries}
+    glossary = (ROOT / "book" / "glossary.md").read_text().split("```{glossary}")[1]
+    terms = {t for t in glossary.split("```")[0].splitlines() if t and not t[0].isspace()}
+    assert len(terms) > 30 and not terms - names, sorted(terms - names)
+    # the chapters' own entries lead into the chapters, not only to the glossary
+    chapters = {href.split("#")[0] for _, href in entries if href.startswith("notebooks/")}
+    assert len(chapters) >= 12, sorted(chapters)
+    toc_links = browser.execute_script(
+        "return Array.from(document.querySelectorAll('nav a')).map(a => a.getAttribute('href'))"
+    )
+    assert any(h and h.endswith("genindex.html") for h in toc_links)

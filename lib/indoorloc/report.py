@@ -819,6 +819,7 @@ def write_summary_report(batch_dir: str | Path, out: str | Path | None = None) -
 
     from .experiments.batch_logs import read_summary
     from .plots import batch as batch_plots
+    from .plots.tables import table
 
     summary = read_summary(batch_dir)
     out = Path(out) if out is not None else Path(batch_dir) / "summary.html"
@@ -828,9 +829,7 @@ def write_summary_report(batch_dir: str | Path, out: str | Path | None = None) -
         f"<h1>Batch summary: {html.escape(str(batch_dir))}</h1>",
         f"<p>{len(summary)} logs: {len(summary) - len(failed)} ok ({len(scored)} scored "
         f"against a reference), {len(failed)} failed.</p>",
-        summary[list(SUMMARY_HEADERS)]
-        .rename(columns=SUMMARY_HEADERS)
-        .to_html(index=False, na_rep="", float_format=_three_figures, border=0),
+        table(summary, SUMMARY_HEADERS, index=False).to_html(),
     ]
     for column, plot in (
         ("ate_m", batch_plots.errors_per_log),
@@ -862,11 +861,6 @@ SUMMARY_CSS = (
     "table{border-collapse:collapse}th,td{padding:2px 8px;text-align:right}"
     "td:first-child,th:first-child{text-align:left}tr:nth-child(even){background:#f3f3f3}"
 )
-
-
-def _three_figures(v: float) -> str:
-    """Three significant figures, whole numbers from 1000 up (no exponent in a table)."""
-    return f"{v:#.3g}" if abs(v) < 1000 else f"{v:.0f}"
 
 
 def _svg(fig) -> str:
