@@ -55,13 +55,16 @@ def _log(t_wheels, ticks, t_gyro, omega):
 
 def test_still_stretches_from_encoder_counts():
     t_w = np.arange(0.0, 30.0, 0.025)
-    ticks = np.cumsum((t_w > 10.0) & (t_w < 20.0))  # counts in (10.0, 10.025] .. (19.95, 19.975]
+    # 10 counts in each of (10.0, 10.025] .. (19.95, 19.975]: 6.5 mm/s on the Pioneer's wheels
+    ticks = 10 * np.cumsum((t_w > 10.0) & (t_w < 20.0))
     t_g = np.arange(0.0, 30.0, 0.01)
     got = still_stretches(_log(t_w, ticks, t_g, np.zeros_like(t_g)), min_s=3.0, margin_s=0.5)
     spans = [(t_g[a], t_g[b - 1]) for a, b in got]
     assert len(spans) == 2
-    # half a second clear of the first and the last moving encoder sample
-    assert spans[0][0] == 0.0 and spans[0][1] == pytest.approx(10.0 - 0.5, abs=0.011)
+    # half a second clear of the first encoder sample (it ends no interval), of the
+    # first and of the last moving one
+    assert spans[0][0] == pytest.approx(0.5, abs=0.011)
+    assert spans[0][1] == pytest.approx(10.0 - 0.5, abs=0.011)
     assert spans[1][0] == pytest.approx(19.975 + 0.5, abs=0.011)
 
 

@@ -57,6 +57,7 @@ from ..fusion.odometry import Calibration, MotionSource
 from ..geometry import wrap_angle
 from ..logs import Log
 from ..logs.sensors import sensor_mount, sensors_for
+from ..robot import PIONEER_3DX
 from .commands import calibrate_commands
 from .gyro import bias_from_stationary, scale_from_turns, stationary_mask
 from .mount import MARKER_COLUMNS, calibrate_mount, calibrate_mount_yaw
@@ -184,7 +185,8 @@ def wheel_travel(log: Log) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     frame = log.streams.get(stream)
     if frame is None or len(frame) < 2:
         raise ValueError(f"{_where(log)}: needs wheels.csv or odometry.csv to calibrate")
-    source = MotionSource(log.robot, available=frozenset({stream}))
+    # a log that names no robot is read as the estimators read it (fusion.make)
+    source = MotionSource(log.robot or PIONEER_3DX, available=frozenset({stream}))
     t = frame["t"].to_numpy(dtype=float)
     source.reset(float(t[0]))
     read = source.wheels if stream == "wheels" else source.odometry
@@ -208,9 +210,14 @@ class Stops:
     """Last gyro index of each stop (inclusive)."""
 
 
-def still_stops(log: Log, margin_s: float = 0.5) -> Stops:
+def still_stops(log: Log, margin_s: float = 0.5, min_s: float = MIN_STOP_S) -> Stops:
     """Gyro samples at which no wheel turns within ``margin_s`` (:func:`.gyro.stationary_mask`),
-    grouped into stops of at least :data:`MIN_STOP_S`."""
+    grouped into stops of at least ``min_s``.
+
+    A wheel turns in an interval when its travel over it exceeds :data:`STILL_SPEED_M_S`
+    times its length, and both ends of such an interval count as moving; so does the
+    first motion sample, which ends no interval.
+    """
     if log.gyro is None or len(log.gyro) < 2:
         raise ValueError(f"{_where(log)}: needs gyro.csv to find the gyro bias at rest")
     t_m, du_l, du_r = wheel_travel(log)
@@ -218,12 +225,14 @@ def still_stops(log: Log, margin_s: float = 0.5) -> Stops:
     if np.any(dt <= 0):
         raise ValueError(f"{_where(log)}: motion time stamps must increase")
     speed = np.maximum(np.abs(du_l[1:]), np.abs(du_r[1:])) / dt
-    moving = np.concatenate([[True], speed > STILL_SPEED_M_S])
+    turning = speed > STILL_SPEED_M_S  # over the interval from sample k to k + 1
+    # the wheels turned somewhere inside that interval: both its ends count as moving
+    moving = np.concatenate([[True], turning]) | np.concatenate([turning, [False]])
     t_g = log.gyro["t"].to_numpy(dtype=float)
     still = stationary_mask(t_g, t_m, moving, margin_s)
     edges = np.flatnonzero(np.diff(np.concatenate([[0], still.astype(int), [0]])))
     start, end = edges[::2], edges[1::2] - 1
-    long = t_g[end] - t_g[start] >= MIN_STOP_S
+    long = t_g[end] - t_g[start] >= min_s
     return Stops(still, start[long], end[long])
 
 

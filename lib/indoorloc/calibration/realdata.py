@@ -8,9 +8,8 @@ The same can be done on other groups' logs wherever their wheels stand still:
 - robot_localization test bags (Moore & Stouch 2014; ``rl-test1``: Clearpath Husky,
   ``rl-test2``: Jackal): wheel odometry and IMU.
 
-Still means no encoder count (or wheel speeds under :data:`STILL_SPEED_M_S`, or an
-odometry speed under it and yaw rate under :data:`STILL_YAW_RATE_RAD_S`) within
-:data:`MARGIN_S` of a gyro sample.
+Still stretches are found as :func:`indoorloc.calibration.from_log.still_stops` finds a
+log's stops, at least :data:`MIN_STILL_S` long and :data:`MARGIN_S` clear of motion.
 The files are read from ``$INDOORLOC_DATA_DIR`` or the project's sibling
 ``../shared/datasets`` through the project's importers; without either,
 :func:`data_dir` is None and callers skip this part (the book builds offline).
@@ -26,7 +25,8 @@ import numpy as np
 import pandas as pd
 
 from ..logs import Log
-from .gyro import allan_deviation, bias_from_stationary, stationary_mask
+from .from_log import still_stops
+from .gyro import allan_deviation, bias_from_stationary
 
 __all__ = [
     "REAL_LOGS",
@@ -41,8 +41,6 @@ MARGIN_S = 0.5
 """Time kept clear of any motion on both sides of a still stretch (ramps, time offsets)."""
 MIN_STILL_S = 3.0
 """Shortest stretch used: 3 s at 100 Hz is 300 samples."""
-STILL_SPEED_M_S = 1e-3
-STILL_YAW_RATE_RAD_S = 1e-3
 
 REAL_LOGS = ("ucsd-20", "ucsd-21", "ucsd-23", "rl-test1", "rl-test2")
 """The logs with a gyro, by their names in :data:`indoorloc.datasets.LOGS`."""
@@ -72,40 +70,11 @@ def load_real_log(name: str, root: Path | None = None) -> Log:
     return run_importer(recipe.importer, root / recipe.dataset, **dict(recipe.options))
 
 
-def _moving(log: Log) -> tuple[np.ndarray, np.ndarray]:
-    if log.wheels is not None and "ticks_left" in log.wheels:
-        w = log.wheels
-        t = w["t"].to_numpy(dtype=float)
-        d = np.abs(np.diff(w["ticks_left"].to_numpy())) + np.abs(
-            np.diff(w["ticks_right"].to_numpy())
-        )
-        # a count in (t_{k-1}, t_k] means the wheels turned in that interval: both ends move
-        moving = np.zeros(t.size, dtype=bool)
-        moving[1:] |= d > 0
-        moving[:-1] |= d > 0
-        return t, moving
-    if log.wheels is not None and "v_left" in log.wheels:
-        w = log.wheels
-        moving = (np.abs(w["v_left"].to_numpy()) > STILL_SPEED_M_S) | (
-            np.abs(w["v_right"].to_numpy()) > STILL_SPEED_M_S
-        )
-        return w["t"].to_numpy(dtype=float), moving
-    if log.odometry is not None:
-        o = log.odometry
-        moving = (np.abs(o["v"].to_numpy()) > STILL_SPEED_M_S) | (
-            np.abs(o["omega"].to_numpy()) > STILL_YAW_RATE_RAD_S
-        )
-        return o["t"].to_numpy(dtype=float), moving
-    raise ValueError("log has neither wheels nor odometry to tell rest from motion")
-
-
 def still_stretches(log: Log, min_s: float = MIN_STILL_S, margin_s: float = MARGIN_S):
-    """Index ranges ``(i0, i1)`` of the gyro samples in still stretches of at least ``min_s``."""
-    t_g = log.gyro["t"].to_numpy(dtype=float)
-    t_m, moving = _moving(log)
-    still = stationary_mask(t_g, t_m, moving, margin_s)
-    edges = np.flatnonzero(np.diff(np.concatenate([[0], still.astype(int), [0]])))
-    return [(a, b) for a, b in edges.reshape(-1, 2) if t_g[b - 1] - t_g[a] >= min_s]
+    """Index ranges ``(i0, i1)`` (end exclusive) of the gyro samples in the still
+    stretches of ``log`` of at least ``min_s``."""
+    stops = still_stops(log, margin_s, min_s)
+    return [(int(a), int(b) + 1) for a, b in zip(stops.start, stops.end, strict=True)]
 
 
 def real_gyro_bias(root: Path | None = None) -> pd.DataFrame:
