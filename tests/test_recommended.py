@@ -56,6 +56,21 @@ def test_param_overrides_are_typed_and_unknown_keys_named():
         override(p, ["window_n=4.5"])
 
 
+def test_param_wins_over_the_logs_stated_noise():
+    # the held-out log states its laser's bearing noise; --param states another
+    log = held_out_log(0, duration_s=20.0)
+    noise = log.meta["sensors"]["landmark_obs"]["noise"]
+    stated = noise["bearing_std_rad"]
+    for method, inner in (("ekf", lambda e: e), (fusion.DEFAULT_METHOD, lambda e: e.filter)):
+        est = fusion.make(method, log)
+        assert inner(est).params.landmark_bearing_std_rad == stated
+        p = override(est.params, ["landmark_bearing_std_rad=0.2", "gate_prob=0.99"])
+        mine = inner(fusion.make(method, log, params=p)).params
+        assert mine.landmark_bearing_std_rad == 0.2 and mine.gate_prob == 0.99
+        # what --param leaves alone is still what the log states
+        assert mine.landmark_range_std_m == noise["range_std_m"]
+
+
 def test_monitor_stays_quiet_on_consistent_innovations_and_fires_on_large_ones():
     rng = np.random.default_rng(0)
     gates = {2: float(chi2.ppf(0.999, 2))}

@@ -42,6 +42,7 @@ from dataclasses import replace
 import numpy as np
 
 from ..logs.sensors import sensor_rate_hz, sensors_for, stated_noise
+from .params import keep_given
 
 __all__ = [
     "beacon_variances",
@@ -135,12 +136,13 @@ def resolve(meta: dict | None, params, robot=None):
     :class:`~indoorloc.fusion.methods.Method2Params`,
     :class:`~indoorloc.fusion.gyrodometry.ThesisKFParams` (which needs ``robot`` for the
     wheelbase). The log's stated values win over the dataclass's, also over a variant's
-    own settings (``ekf_scale``'s range noise).
+    own settings (``ekf_scale``'s range noise); a value set by ``--param``
+    (:func:`indoorloc.fusion.params.override`) wins over the log's.
     """
     apply = _RESOLVERS.get(type(params).__name__)
     if apply is None:
         raise TypeError(f"no stated noise applies to {type(params).__name__}")
-    return apply(meta, params, robot)
+    return keep_given(params, apply(meta, params, robot))
 
 
 def _ekf(meta, p, robot=None):

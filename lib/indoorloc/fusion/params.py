@@ -5,6 +5,10 @@ its dotted path (``beacon.xy_std_m``, ``health.window_n``), or a nested field by
 own name when that name is unique (``window_n``). The value is parsed by the field's
 annotated type (bool, int, float, str, or None for an optional field). An unknown key
 is a one-line error with the closest names.
+
+A value set here wins over the log's stated noise for the same field: :func:`override`
+marks each field it sets (:func:`given`), and :func:`indoorloc.fusion.noise.resolve`
+puts the marked values back after applying what the log states (:func:`keep_given`).
 """
 
 from __future__ import annotations
@@ -14,7 +18,10 @@ import types
 import typing
 from dataclasses import fields, is_dataclass, replace
 
-__all__ = ["leaf_fields", "override", "parse_assignment"]
+__all__ = ["given", "keep_given", "leaf_fields", "override", "parse_assignment"]
+
+_GIVEN = "_given_by_param"
+"""Attribute of a settings object holding the dotted names :func:`override` set."""
 
 
 def leaf_fields(params, prefix: str = "") -> dict[str, type]:
@@ -79,13 +86,56 @@ def _set(params, path: list[str], value):
     return replace(params, **{path[0]: _set(inner, path[1:], value)})
 
 
+def _get(params, name: str):
+    for part in name.split("."):
+        params = getattr(params, part)
+    return params
+
+
+def given(params) -> frozenset[str]:
+    """The dotted names of the fields of ``params`` that :func:`override` set."""
+    return getattr(params, _GIVEN, frozenset())
+
+
+def _mark(params, names: frozenset[str]) -> None:
+    """Record ``names`` on ``params`` and, relative to each, on its nested settings.
+
+    Only objects that :func:`override` created carry names: the module's presets are
+    never marked."""
+    object.__setattr__(params, _GIVEN, frozenset(names))  # frozen: bypass on purpose
+    for f in fields(params):
+        inner = {n.split(".", 1)[1] for n in names if n.startswith(f.name + ".")}
+        if inner:
+            _mark(getattr(params, f.name), frozenset(inner))
+
+
+def keep_given(source, params):
+    """``params`` with the fields that :func:`override` set on ``source`` put back.
+
+    For a step that rebuilds settings (the log's stated noise, a variant's own
+    values): what a person gave on the command line wins over it."""
+    names = given(source)
+    if not names or params is source:
+        return params
+    for name in sorted(names):
+        params = _set(params, name.split("."), _get(source, name))
+    _mark(params, names)
+    return params
+
+
 def override(params, assignments: list[str]):
-    """A copy of the dataclass ``params`` with each ``KEY=VALUE`` of ``assignments`` applied."""
+    """A copy of the dataclass ``params`` with each ``KEY=VALUE`` of ``assignments`` applied.
+
+    The fields set are marked (:func:`given`), so that they win over a log's stated
+    noise (:func:`keep_given`)."""
     if not is_dataclass(params):
         raise ValueError("--param: this method has no settings to override")
+    names = set(given(params))
     for text in assignments:
         key, raw = parse_assignment(text)
-        names = leaf_fields(params)
-        name = _resolve(key, names)
-        params = _set(params, name.split("."), _convert(key, raw, names[name]))
+        leaves = leaf_fields(params)
+        name = _resolve(key, leaves)
+        params = _set(params, name.split("."), _convert(key, raw, leaves[name]))
+        names.add(name)
+    _mark(params, frozenset(names))
     return params

@@ -29,6 +29,7 @@ from ..base import MOTION, Estimator
 from ..motion_input import MotionInput
 from ..noise import beacon_variances, landmark_variances, resolve
 from ..odometry import Calibration
+from ..params import keep_given
 from .models import (
     _landmark_map,
     _wrap,
@@ -176,14 +177,17 @@ class EKF(Estimator):
         p = params or EKFParams()
         if (self.meta.get("source") or {}).get("odometry_is_commands"):
             # commanded velocities, not wheel measurements: the looser motion noise
-            p = replace(
+            p = keep_given(
                 p,
-                travel_var_m2_per_m=p.command_travel_var_m2_per_m,
-                lateral_var_m2_per_m=p.command_lateral_var_m2_per_m,
-                wheel_heading_var_rad2_per_m=p.command_heading_var_rad2_per_m,
-                wheel_heading_var_rad2_per_rad=p.command_heading_var_rad2_per_rad,
+                replace(
+                    p,
+                    travel_var_m2_per_m=p.command_travel_var_m2_per_m,
+                    lateral_var_m2_per_m=p.command_lateral_var_m2_per_m,
+                    wheel_heading_var_rad2_per_m=p.command_heading_var_rad2_per_m,
+                    wheel_heading_var_rad2_per_rad=p.command_heading_var_rad2_per_rad,
+                ),
             )
-        self.params = resolve(self.meta, p)  # the log's stated noise wins
+        self.params = resolve(self.meta, p)  # the log's stated noise wins, --param over it
         self.landmarks = _landmark_map(landmarks)
         self.beacon_mount = sensor_mount(self.meta, "beacon")
         self.calibration = _calibration(self.meta, self.robot)
