@@ -12,7 +12,10 @@ Kirubarajan 2001, Sec. 8.3). A filter is configured by naming its blocks,
 ``odometry_scales`` (:class:`OdometryScaleParams`, 3 states)
     the odometry's speed and yaw-rate scales and the landmark sensor's range scale;
 ``beacon_error`` (:class:`BeaconErrorParams`, 6 states)
-    Northstar's slowly varying errors and its frame's constant offsets.
+    Northstar's slowly varying errors and its frame's constant offsets;
+``beacon_geometry`` (:class:`BeaconGeometryParams`, 2 states)
+    the errors of Northstar's frame that grow with distance from its projector: a scale
+    and a heading gradient across the spots' axis (the spots' heights, Eq. B1).
 
 Blocks sit in the state in that order after ``[x, y, theta, bias]``. Settings that are
 not states, such as one fix per travelled distance (:data:`THINNED_FIX_PARAMS`), are
@@ -26,6 +29,7 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
+from ...logs.sensors import sensor_param
 from ..motion_input import STATIONARY_SPEED_M_S, WHEEL_TIMEOUT_S
 from ..noise import beacon_variances
 from .models import BeaconNoise, _wrap, sensor_xy
@@ -36,6 +40,8 @@ __all__ = [
     "THINNED_FIX_PARAMS",
     "BeaconError",
     "BeaconErrorParams",
+    "BeaconGeometry",
+    "BeaconGeometryParams",
     "EKFParams",
     "GyroScale",
     "GyroScaleParams",
@@ -187,6 +193,38 @@ class OdometryScaleParams:
     range_std: float = 0.05
     """Prior std of the landmark sensor's range scale around 1: a camera that ranges by
     a landmark's apparent size errs in proportion if its focal length is off (5 %)."""
+
+
+@dataclass(frozen=True)
+class BeaconGeometryParams:
+    """Prior of the ``beacon_geometry`` block (:class:`BeaconGeometry`, Eq. B1-B2): how
+    well the ceiling's height at each spot is known, and the installation's geometry.
+
+    The geometry is read from the beacon's ``[sensors.NAME.params]`` in meta.toml where
+    the log states it (``ceiling_height_m``, ``detector_height_m``,
+    ``spot_separation_m``); these values stand in where it does not.
+    """
+
+    spot_height_std_m: float = 0.02
+    """Std of each spot's height against the height the detector is told: a ceiling
+    measured with a tape, its tiles and beams uneven by a couple of centimetres."""
+    ceiling_height_m: float = 2.44
+    """Ceiling height above the floor (Northstar's reference 8 ft ceiling)."""
+    detector_height_m: float = 0.30
+    """Height of the detector's lens above the floor (on top of a Pioneer 3-DX)."""
+    spot_separation_m: float = 1.0
+    """Distance between the two spots on the ceiling."""
+
+    def geometry(self, meta: dict | None) -> tuple[float, float]:
+        """(height of the ceiling above the detector, spot separation), metres."""
+        get = lambda key: float(sensor_param(meta, "beacon", key, getattr(self, key)))  # noqa: E731
+        return get("ceiling_height_m") - get("detector_height_m"), get("spot_separation_m")
+
+    def priors(self, meta: dict | None) -> tuple[float, float]:
+        """(scale std, gradient std in rad/m) for a log's ``meta`` (Eq. B2)."""
+        h, spacing = self.geometry(meta)
+        d = self.spot_height_std_m / h
+        return d / math.sqrt(2.0), math.sqrt(2.0) * d / spacing
 
 
 SCALE_EKF_PARAMS = replace(EKFParams(), landmark_range_rel=0.04, fix_var_factor=4.0)
@@ -367,10 +405,68 @@ class BeaconError(StateBlock):
         self.slow_std = (sxy, sth)
 
 
+class BeaconGeometry(StateBlock):
+    """Northstar's frame errors that grow with distance: scale ``s`` and gradient ``g``.
+
+    The detector finds each spot's direction in its image and turns it into a position
+    with the nominal height of the ceiling above it (:mod:`indoorloc.sensors.northstar`).
+    A spot ``k`` whose true height above the detector is ``h_k``, ``h / h_k = 1 + d_k``,
+    puts the detector's offset from it at ``(1 + d_k)`` times the truth. The mean of the
+    two stretches every position from the projector by ``1 + s``,
+    ``s = (d_1 + d_2) / 2``; their difference turns the line between the spots, whose
+    direction is the reported heading, by ``g y`` at ``y`` across the spots' axis
+    (``g = (d_2 - d_1) / D``, ``D`` the spot separation); the fix's position, computed
+    in the turned axes, turns with it, and the midpoint of the two misjudged spots
+    moves by ``g D^2 / 4`` along the axis:
+
+        z_xy = (1 + s) R(g p_y) p_xy - (g D^2 / 4, 0),   z_theta = p_theta + g p_y   (B1)
+
+    with ``p`` the fix that the filter's other states predict (room frame). Independent
+    spot errors of std ``sigma_h`` (:attr:`BeaconGeometryParams.spot_height_std_m`) at a
+    height ``h`` above the detector give the priors
+
+        std(s) = sigma_h / (h sqrt 2),        std(g) = sqrt(2) sigma_h / (h D).      (B2)
+
+    Constants of the installation: no process noise. The scale is not observable
+    against a wheel scale that is also unknown (both stretch the track alike): its
+    prior is what bounds it.
+    """
+
+    name, size = "beacon_geometry", 2
+
+    def prior(self, est, x, P):
+        i = self.index
+        _, self.spot_separation_m = self.params.geometry(est.meta)
+        scale_std, gradient_std = self.params.priors(est.meta)
+        P[i, i] = scale_std**2
+        P[i + 1, i + 1] = gradient_std**2
+
+    def beacon(self, x, pred, H):
+        i = self.index
+        s, g = x[i], x[i + 1]
+        px, py, pth = pred
+        k, e = 1.0 + s, g * py
+        ce, se = math.cos(e), math.sin(e)
+        rx, ry = px * ce - py * se, px * se + py * ce  # R(e) p
+        shift = 0.25 * self.spot_separation_m**2  # d(x offset)/dg of Eq. B1
+        J = np.array(
+            [
+                [k * ce, -k * (se + g * ry), 0.0],
+                [k * se, k * (ce + g * rx), 0.0],
+                [0.0, g, 1.0],
+            ]
+        )  # d(z)/d(px, py, ptheta)
+        H = J @ H
+        H[:, i] = (rx, ry, 0.0)
+        H[:, i + 1] = (-k * ry * py - shift, k * rx * py, py)
+        return (k * rx - g * shift, k * ry, _wrap(pth + e)), H
+
+
 BLOCKS = {
     "gyro_scale": (GyroScale, GyroScaleParams),
     "odometry_scales": (OdometryScales, OdometryScaleParams),
     "beacon_error": (BeaconError, BeaconErrorParams),
+    "beacon_geometry": (BeaconGeometry, BeaconGeometryParams),
 }
 """Every block by name, with its settings' type, in the order they sit in the state."""
 
