@@ -1,18 +1,27 @@
 """A filter's health, judged by its own innovations: windowed NIS against chi-square bounds.
 
 A consistent filter's normalised innovation squared (NIS) of a ``dof``-dimensional
-update is chi-square with ``dof`` degrees of freedom, and the sum over ``N`` independent
-updates is chi-square with ``N dof`` (Bar-Shalom, Li & Kirubarajan 2001, Sec. 5.4.2: the
-time-average NIS test). :class:`HealthMonitor` takes, per stream, successive windows
-of :attr:`HealthParams.window_n` NIS values of the filter's gated updates, accepted or
-not, each clipped at its gate (so that one wild outlier cannot fill the window alone). When
-their mean passes the upper bound ``chi2.ppf(prob, N dof) / N`` the filter is
-*divergent* on that stream: its covariance is too small for what the sensor sees, or
-its state has left the truth and the gate now rejects every reading that could bring
-it back (a filter that loses its landmarks this way never recovers by itself).
+update is chi-square with ``dof`` degrees of freedom (Bar-Shalom, Li & Kirubarajan 2001,
+Sec. 5.4.2). :class:`HealthMonitor` takes, per stream, successive windows of
+:attr:`HealthParams.window_n` NIS values of the filter's gated updates, accepted or not,
+each clipped at its gate. When the window's *median* passes its upper bound the filter
+is *divergent* on that stream: its covariance is too small for what the sensor sees, or
+its state has left the truth and the gate now rejects every reading that could bring it
+back (a filter that loses its landmarks this way never recovers by itself). The bound
+is the ``prob`` quantile of the median of ``N`` independent chi-square(dof) values: the
+``k``-th smallest of ``N`` uniforms is Beta(k, N - k + 1), so
+
+    bound = chi2.ppf(beta.ppf(prob, k, N - k + 1), dof),   k = ceil(N / 2).      (H1)
+
+The median, not the mean (the time-average NIS test): a sensor whose readings now and
+then err far beyond their stated noise (a flipped Northstar heading, a reflection) puts
+a few values at the gate, and three of twenty at a 3-dof gate lift the mean past its
+bound while the filter is fine; on simulated experiment 2 that inflated a consistent
+filter's covariance 2 to 5 times a run. A lost filter has most of its window at the
+gate, and its median says so as clearly as its mean.
 
 The response is documented and the same for every stream: the pose block of P is
-inflated by the window's mean NIS over ``dof`` (the factor by which the innovations
+inflated by the window's mean (clipped) NIS over ``dof`` (the factor by which the innovations
 exceed their prediction; at most :attr:`HealthParams.max_inflation`). Inflating P
 widens the gate, so a filter that had rejected every reading takes them again. A
 beacon stream has a second response in the filter itself: after
@@ -42,8 +51,8 @@ class HealthParams:
     """Updates per stream in the window: a few seconds of landmarks or fixes, long
     enough that the mean of a consistent filter's NIS stays near ``dof``."""
     prob: float = 0.999
-    """Quantile of chi-square(N dof) that the window's NIS sum must pass: one false
-    alarm in a thousand windows of a consistent filter."""
+    """Quantile of the median of N chi-square(dof) values that the window's median must
+    pass (Eq. H1): one false alarm in a thousand windows of a consistent filter."""
     max_inflation: float = 100.0
     """Largest factor one response multiplies the pose covariance by."""
 
@@ -72,13 +81,16 @@ class HealthMonitor:
     """
 
     def __init__(self, params: HealthParams, gates: dict[int, float]):
-        from scipy.stats import chi2
+        from scipy.stats import beta, chi2
 
         self.params = params
         self.gates = dict(gates)
         n = params.window_n
-        self.bounds = {k: float(chi2.ppf(params.prob, n * k)) / n for k in self.gates}
-        """Upper bound on a window's mean NIS, per dof."""
+        self.rank = (n + 1) // 2
+        """The window's median is its ``rank``-th smallest NIS."""
+        q = float(beta.ppf(params.prob, self.rank, n - self.rank + 1))
+        self.bounds = {k: float(chi2.ppf(q, k)) for k in self.gates}
+        """Upper bound on a window's median NIS, per dof."""
         self._windows: dict[str, deque] = {}
         self.events: list[HealthEvent] = []
 
@@ -90,9 +102,10 @@ class HealthMonitor:
         w.append(min(nis, self.gates[dof]) if np.isfinite(nis) else self.gates[dof])
         if len(w) < self.params.window_n:
             return None
+        median = sorted(w)[self.rank - 1]
         mean = sum(w) / len(w)
         w.clear()  # windows do not overlap: each is one test at the stated false-alarm rate
-        if mean <= self.bounds[dof]:
+        if median <= self.bounds[dof]:
             return None
         factor = min(mean / dof, self.params.max_inflation)
         self.events.append(HealthEvent(t_s, stream, "inflated", mean, factor))
