@@ -24,7 +24,7 @@ from indoorloc.fusion.recommended import (
     choose_blocks,
 )
 from indoorloc.logs import Log, read_log, write_log
-from indoorloc.simulation.scenarios import run_scenario
+from indoorloc.simulation.scenarios import DISTANCE_SCALE_ERROR, run_scenario
 
 
 def test_default_method_is_registered_and_exported():
@@ -36,7 +36,12 @@ def test_blocks_follow_the_streams():
     northstar = {"wheels": ["t"], "beacon": ["t", "x", "y", "theta"]}
     fiducial = {"odometry": ["t"], "beacon": ["t", "x", "y", "theta", "beacon_id"]}
     laser = {"wheels": ["t"], "landmark_obs": ["t", "landmark_id"]}
-    assert choose_blocks(northstar, False) == ("beacon_errors", "fix_thinning")
+    assert choose_blocks(northstar, False) == (
+        "odometry_scales",
+        "beacon_errors",
+        "beacon_geometry",
+        "fix_thinning",
+    )
     assert choose_blocks(fiducial, False) == ("odometry_scales", "range_scale", "fix_thinning")
     assert choose_blocks(laser, True) == ("odometry_scales", "range_scale")
     assert choose_blocks(laser, False) == ()  # sightings without a map cannot be used
@@ -86,6 +91,17 @@ def test_monitor_stays_quiet_on_consistent_innovations_and_fires_on_large_ones()
     lost = HealthMonitor(HealthParams(window_n=10), gates)
     f = [lost.add(i, "landmark_obs", 1e9, 2) for i in range(10)]
     assert f[-1] == pytest.approx(gates[2] / 2) and f[:-1] == [None] * 9
+
+
+def test_monitor_ignores_a_few_wild_readings_but_not_a_lost_filter():
+    # 16 of 20 beacon fixes as predicted, 4 far out (flipped headings): the filter is fine
+    gates = {3: float(chi2.ppf(0.999, 3))}
+    monitor = HealthMonitor(HealthParams(), gates)
+    window = [3.0] * 16 + [1e9] * 4
+    assert [monitor.add(i, "beacon", v, 3) for i, v in enumerate(window)] == [None] * 20
+    # eleven of twenty out of the gate: the median is at the gate
+    f = [monitor.add(i, "beacon", v, 3) for i, v in enumerate([3.0] * 9 + [1e9] * 11)]
+    assert f[-1] == pytest.approx((9 * 3.0 + 11 * gates[3]) / 20 / 3)
 
 
 def test_inflating_the_pose_keeps_correlations_and_other_states():
@@ -160,25 +176,40 @@ def test_a_kidnapped_robot_with_only_landmarks_is_found_again(to):
     assert est.describe()["health"]["landmark_obs"]["inflated"] == len(inflated)
 
 
+@pytest.fixture(scope="module")
+def experiment2_runs():
+    """(final error % of distance, mean NEES, filter) of the default on 8 seeds of exp2."""
+    runs = []
+    for seed in range(8):
+        log = run_scenario("exp2", seed=seed)
+        est = fusion.make(fusion.DEFAULT_METHOD, log)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", RuntimeWarning)
+            r = evaluate(log.ground_truth, fusion.localize(log, est))
+        runs.append((r["error_pct_of_distance"]["final"], r["nees_mean"], est.filter))
+    return runs
+
+
+@pytest.mark.slow
+def test_simulated_experiment2_ends_within_1pct_of_distance_on_8_seeds(experiment2_runs):
+    # Eq. 27 at the end of each run, every seed (measured 0.09-0.71 %)
+    assert max(final for final, _, _ in experiment2_runs) <= 1.0
+    # the wheels' size error (the lab robot's tyres are 4.5 % small) is in the scale state
+    k_v = [f.odometry_scales[0] for _, _, f in experiment2_runs]
+    truth = 1.0 / (1.0 + DISTANCE_SCALE_ERROR)
+    assert max(abs(k - truth) for k in k_v) < 0.03  # measured 0.1-2.4 %
+
+
 @pytest.mark.slow
 @pytest.mark.xfail(
     strict=True,
-    reason="issue 16 target not met yet: measured final error 0.44-1.22 % (mean 0.71 %), "
-    "mean NEES 6.5 (seed 4: 13); the Northstar blocks carry no odometry scale, and the "
-    "simulated wheels are 4.5 % small",
+    reason="issue 16 target not met yet: mean NEES over the 8 seeds 1.36 (0.64-3.04), "
+    "under 1.5: the filter is too cautious there. Measured causes: NIS-monitor inflations "
+    "on beacon windows whose mean is raised by a few gated outliers (off: 1.50), and a "
+    "1 % gyro-scale uncertainty per radian against the simulated gyro's 0.5 %",
 )
-def test_simulated_experiment2_meets_the_target_on_8_seeds():
-    final, nees = [], []
-    for seed in range(8):
-        log = run_scenario("exp2", seed=seed)
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore", RuntimeWarning)
-            r = evaluate(log.ground_truth, fusion.localize(log, fusion.DEFAULT_METHOD))
-        final.append(r["error_pct_of_distance"]["final"])
-        nees.append(r["nees_mean"])
-    # Eq. 27 at the end of each run, every seed; the NEES averaged over the seeds
-    assert max(final) <= 1.0
-    assert 1.5 <= np.mean(nees) <= 6.0
+def test_simulated_experiment2_is_consistent_on_8_seeds(experiment2_runs):
+    assert 1.5 <= np.mean([nees for _, nees, _ in experiment2_runs]) <= 6.0
 
 
 def test_localize_without_method_runs_the_default(tmp_path, cli):

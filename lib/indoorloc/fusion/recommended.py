@@ -12,12 +12,18 @@ gets the same treatment as the book's:
 2. **State blocks the streams support** (:func:`choose_blocks`), on the EKF of
    :mod:`indoorloc.fusion.ekf` (pose and gyro bias always):
 
-   ``beacon_errors`` + ``fix_thinning``
+   ``odometry_scales`` + ``beacon_errors`` + ``beacon_geometry`` + ``fix_thinning``
        a beacon that gives full-pose fixes with no marker identity (Northstar): its
        slowly varying and constant errors as states, one fix per 5 cm of wheel travel
-       (``ekf_coloured_thinned``). Successive fixes from one place share their error;
-       taking them as independent made the plain ``ekf`` hundreds of times overconfident
-       on simulated experiment 2.
+       (``ekf_coloured_thinned``); the errors of its frame that grow with distance from
+       the projector (scale, heading gradient: the spots' heights) and the odometry's
+       scales as states too. Successive fixes from one place share their error;
+       taking them as independent made the plain ``ekf`` hundreds of times
+       overconfident on simulated experiment 2. With ``beacon_errors`` alone the frame's
+       offsets took up the wheels' size error (4.5 % on the simulated lab robot) and
+       the frame's growing errors turned the heading: up to 1.2 % of distance at the
+       end of experiment 2 over 8 seeds (NEES 13 on that seed); with all three, at most
+       0.7 %.
    ``odometry_scales`` + ``range_scale`` (+ ``fix_thinning`` for fiducial fixes)
        landmark sightings against a map, or fiducial fixes: the odometry's speed and
        turn scales and the landmark sensor's range scale as states (``ekf_scale``), with
@@ -56,8 +62,8 @@ from .ekf import (
     SCALE_EKF_PARAMS,
     THINNED_FIX_PARAMS,
     EKFParams,
+    Preset,
     ScaleEKF,
-    ThinnedColouredEKF,
 )
 from .health import HEALTH_CODES, HealthMonitor, HealthParams, inflate_pose
 
@@ -73,8 +79,18 @@ __all__ = [
 DEFAULT_METHOD = "recommended"
 """The method ``indoorloc localize`` runs without ``--method``."""
 
+NORTHSTAR_EKF = Preset(
+    """``ekf_coloured_thinned`` with the odometry's scales and the beacon frame's
+    growing errors as states: the recommended filter for Northstar-type fixes.""",
+    params=THINNED_FIX_PARAMS,
+    blocks=("odometry_scales", "beacon_error", "beacon_geometry"),
+)
+NORTHSTAR_EKF.name = "ekf_coloured_thinned+odometry_scales+beacon_geometry"  # not registered
+
+NORTHSTAR_BLOCKS = ("odometry_scales", "beacon_errors", "beacon_geometry", "fix_thinning")
+
 BLOCKS = {
-    ("beacon_errors", "fix_thinning"): (ThinnedColouredEKF, THINNED_FIX_PARAMS),
+    NORTHSTAR_BLOCKS: (NORTHSTAR_EKF, THINNED_FIX_PARAMS),
     ("odometry_scales", "range_scale"): (ScaleEKF, SCALE_EKF_PARAMS),
     ("odometry_scales", "range_scale", "fix_thinning"): (
         ScaleEKF,
@@ -95,7 +111,7 @@ def choose_blocks(streams: dict, has_map: bool) -> tuple[str, ...]:
     """
     beacon = streams.get("beacon")
     if beacon is not None and not any(c in beacon for c in FIDUCIAL_COLUMNS):
-        return ("beacon_errors", "fix_thinning")
+        return NORTHSTAR_BLOCKS
     if beacon is not None:
         return ("odometry_scales", "range_scale", "fix_thinning")
     if "landmark_obs" in streams and has_map:
@@ -150,7 +166,8 @@ class Recommended(Estimator):
         self.params = replace(p, filter=fp)
         self.filter = cls(self.robot, self.meta, fp, landmarks)
         self.variant = self.filter.name
-        """The registered method whose blocks this configuration is (e.g. ``ekf_scale``)."""
+        """The registered method whose blocks this configuration is (e.g. ``ekf_scale``),
+        or the one it extends and the blocks it adds (:data:`NORTHSTAR_EKF`)."""
         self.delay_s = float(self.meta.get("calibration", {}).get("odometry_delay_s", 0.0))
         """Odometry messages are applied this long after their stamp (commands lead)."""
         self.monitor = HealthMonitor(self.params.health, self.filter._gates)
