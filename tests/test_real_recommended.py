@@ -23,8 +23,8 @@ def _log(name):
 def test_mrclam_meets_the_target_with_the_default():
     v = recommended_verdict(_log("mrclam-ds4-robot3"))
     assert v["variant"] == "ekf_scale" and v["calibration"]["commands"]["pairs"] > 1000
-    assert v["ate_rmse_m"] <= 0.07  # measured 0.065
-    assert 2.0 <= v["nees_mean"] <= 4.5  # measured 3.0
+    assert v["ate_rmse_m"] <= 0.07  # measured 0.067
+    assert 2.0 <= v["nees_mean"] <= 4.5  # measured 3.15
     assert not v["divergence_spans_s"]
 
 

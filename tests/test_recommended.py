@@ -192,21 +192,21 @@ def experiment2_runs():
 
 @pytest.mark.slow
 def test_simulated_experiment2_ends_within_1pct_of_distance_on_8_seeds(experiment2_runs):
-    # Eq. 27 at the end of each run, every seed (measured 0.09-0.71 %)
+    # Eq. 27 at the end of each run, every seed (measured 0.14-0.66 %)
     assert max(final for final, _, _ in experiment2_runs) <= 1.0
     # the wheels' size error (the lab robot's tyres are 4.5 % small) is in the scale state
     k_v = [f.odometry_scales[0] for _, _, f in experiment2_runs]
     truth = 1.0 / (1.0 + DISTANCE_SCALE_ERROR)
-    assert max(abs(k - truth) for k in k_v) < 0.03  # measured 0.1-2.4 %
+    assert max(abs(k - truth) for k in k_v) < 0.03  # measured 0.02-2.3 %
 
 
 @pytest.mark.slow
 @pytest.mark.xfail(
     strict=True,
-    reason="issue 16 target not met yet: mean NEES over the 8 seeds 1.36 (0.64-3.04), "
-    "under 1.5: the filter is too cautious there. Measured causes: NIS-monitor inflations "
-    "on beacon windows whose mean is raised by a few gated outliers (off: 1.50), and a "
-    "1 % gyro-scale uncertainty per radian against the simulated gyro's 0.5 %",
+    reason="issue 16 target not met yet: mean NEES over the 8 seeds 1.47 (0.75-3.15), "
+    "under 1.5: the filter is cautious there, its stated uncertainties above the "
+    "simulator's (a 1 % gyro scale per radian turned against the simulated gyro's 0.5 %; "
+    "the start pose to 2 cm and 1 deg, the simulated run starting on it exactly)",
 )
 def test_simulated_experiment2_is_consistent_on_8_seeds(experiment2_runs):
     assert 1.5 <= np.mean([nees for _, nees, _ in experiment2_runs]) <= 6.0
