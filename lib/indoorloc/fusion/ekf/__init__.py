@@ -37,9 +37,10 @@ One filter, configured (:mod:`~indoorloc.fusion.ekf.options`): state blocks add 
 gyro's scale error (``gyro_scale``), the odometry's scales and the camera's range scale
 (``odometry_scales``), Northstar's slowly varying errors and its frame's offsets
 (``beacon_error``, which also carries an unknown mounting yaw, the in-filter
-alternative to :func:`calibrate_mount_yaw`); :attr:`EKFParams.min_fix_travel_m` spaces
-the fixes applied by wheel travel, for fixes whose errors are shared from one to the
-next. The registered methods are presets of the one filter
+alternative to :func:`calibrate_mount_yaw`), the errors of Northstar's frame that grow
+with distance from the projector (``beacon_geometry``: the spots' misjudged heights);
+:attr:`EKFParams.min_fix_travel_m` spaces the fixes applied by wheel travel, for fixes
+whose errors are shared from one to the next. The registered methods are presets of the one filter
 (:mod:`~indoorloc.fusion.ekf.presets`): ``ekf``, ``ekf_filterpy``, ``ekf_coloured``,
 ``ekf_coloured_thinned``, ``ekf_scale``.
 
