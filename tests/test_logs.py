@@ -63,6 +63,22 @@ def test_messages_come_in_time_order_with_stable_ties(valid_log_dir):
     assert [m.data["landmark_id"] for m in at_one if m.stream == "landmark_obs"] == [6, 7]
 
 
+def test_a_message_holds_its_row_as_pandas_gives_it(valid_log_dir):
+    """Every column, as the Python scalar ``to_dict("records")`` gives (ints stay ints)."""
+    log = read_log(valid_log_dir)
+    want = {n: f.to_dict("records") for n, f in log.streams.items() if n != "landmarks"}
+    got = {n: [] for n in want}
+    for m in log.messages():
+        got[m.stream].append(m.data)
+    assert got == want
+
+    def kinds(tables):
+        return {n: [[type(v) for v in r.values()] for r in rows] for n, rows in tables.items()}
+
+    assert kinds(got) == kinds(want)
+    assert list(log.messages(())) == []
+
+
 def edit_line(path, line_no, new_text):
     lines = path.read_text().splitlines()
     lines[line_no - 1] = new_text

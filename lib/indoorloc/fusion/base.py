@@ -61,6 +61,9 @@ COV_COLUMNS = ("cov_xx", "cov_xy", "cov_xt", "cov_yy", "cov_yt", "cov_tt")
 
 HEALTH_RANK = {code: i for i, code in enumerate(HEALTH_CODES)}
 
+_COV_INDEX = (np.array([0, 0, 0, 1, 1, 2]), np.array([0, 1, 2, 1, 2, 2]))
+"""Where the entries of :data:`COV_COLUMNS` sit in a 3x3 covariance."""
+
 
 class Estimator(ABC):
     """An online pose estimator for a differential-drive robot.
@@ -101,6 +104,20 @@ class Estimator(ABC):
         """Pose covariance (3, 3); NaN where a method keeps none (e.g. plain odometry)."""
         return np.full((3, 3), np.nan)
 
+    def estimate_row(self) -> tuple[float, ...]:
+        """:attr:`pose` and the distinct entries of :attr:`cov` (:data:`COV_COLUMNS`) as
+        floats: one row of :func:`localize`'s table. A method may give them faster."""
+        c = self.cov
+        return (*self.pose.tolist(), *c[_COV_INDEX].tolist())
+
+    def handles(self, stream: str) -> bool:
+        """Whether :meth:`process` can use a message of ``stream``; :func:`localize`
+        replays only those. An estimator with its own :meth:`process` (a wrapper)
+        gets every stream unless it says otherwise."""
+        if type(self).process is not Estimator.process:
+            return True
+        return self._handler(stream) is not None
+
     def result(self, frame: pd.DataFrame) -> pd.DataFrame:
         """The estimate table :func:`localize` returns, given the online rows ``frame``.
 
@@ -111,30 +128,35 @@ class Estimator(ABC):
 
     def process(self, msg: Message) -> bool:
         """Apply one message; return whether it was used."""
-        if self.t_s is not None and msg.t_s < self.t_s - LATE_TOLERANCE_S:
+        t_s, last = msg.t_s, self.t_s
+        if last is not None and t_s < last - LATE_TOLERANCE_S:
             self.late.append(msg)
             return False
         handler = self._handler(msg.stream)
         if handler is None:
             return False
-        if not _all_finite(msg.data.values()):
+        data = msg.data
+        if not _all_finite(data.values()):
             self.rejected.append(msg)
             warnings.warn(
-                f"{self.name}: rejected non-finite {msg.stream} message at t={msg.t_s!r}",
+                f"{self.name}: rejected non-finite {msg.stream} message at t={t_s!r}",
                 RuntimeWarning,
                 stacklevel=2,
             )
             return False
-        used = handler(msg.t_s, msg.data)
-        self.t_s = msg.t_s if self.t_s is None else max(self.t_s, msg.t_s)
+        used = handler(t_s, data)
+        if last is None or t_s > last:
+            self.t_s = t_s
         return used is not False
 
     def _handler(self, stream: str) -> Callable | None:
         # The hot path: look each stream's handler up once, not per message.
-        cache = self.__dict__.setdefault("_handlers", {})
-        if stream not in cache:
+        try:
+            return self.__dict__["_handlers"][stream]
+        except KeyError:
+            cache = self.__dict__.setdefault("_handlers", {})
             cache[stream] = getattr(self, f"on_{stream}", None)
-        return cache[stream]
+            return cache[stream]
 
 
 def _all_finite(values) -> bool:
@@ -245,20 +267,24 @@ def localize(
     t0, p0 = start_pose(log)
     est.start(t0, p0 if pose0 is None else np.asarray(pose0, dtype=float), cov0)
     take_health = getattr(est, "take_health", None)
+    order = streams or replay_order(est) or tuple(STREAMS)
+    process, estimate_row = est.process, est.estimate_row
     rows, health = [], []
-    for msg in log.messages(streams or replay_order(est)):
-        if est.process(msg):
-            p, c = est.pose, est.cov
-            row = (msg.t_s, p[0], p[1], p[2], c[0, 0], c[0, 1], c[0, 2], c[1, 1], c[1, 2], c[2, 2])
+    last_t = None
+    for msg in log.messages(tuple(s for s in order if est.handles(s))):
+        if process(msg):
+            t_s = msg.t_s
+            row = (t_s, *estimate_row())
             code = take_health() if take_health else None
             # one row per instant: the estimate once every message of that instant is in
-            if rows and rows[-1][0] == msg.t_s:
+            if t_s == last_t:
                 rows[-1] = row
                 if code is not None and HEALTH_RANK[code] > HEALTH_RANK[health[-1]]:
                     health[-1] = code
             else:
                 rows.append(row)
                 health.append(code)
+                last_t = t_s
     frame = estimate_frame(rows)
     if take_health:
         frame["health"] = health

@@ -190,9 +190,16 @@ class Recommended(Estimator):
     def cov(self) -> np.ndarray:
         return self.filter.cov
 
+    def estimate_row(self) -> tuple[float, ...]:
+        return self.filter.estimate_row()
+
+    def handles(self, stream: str) -> bool:
+        # with odometry held back, every message releases what is due (as a live run would)
+        return self.delay_s > 0.0 or self.filter.handles(stream)
+
     def process(self, msg: Message) -> bool:
         """Apply ``msg``; odometry waits :attr:`delay_s` (the commands' lead) first."""
-        used = self._release(msg.t_s)
+        used = self._release(msg.t_s) if self._pending else False
         if self.delay_s > 0.0 and msg.stream == "odometry":
             self._pending.append(Message(msg.t_s + self.delay_s, msg.stream, msg.data))
             return used

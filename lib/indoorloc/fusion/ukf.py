@@ -93,6 +93,10 @@ class UKF(EKF):
     def _theta_var(self) -> float:
         return float(self.kf.P[2, 2])
 
+    def estimate_row(self) -> tuple[float, ...]:
+        (a, b, c), (_, d, e), (_, _, f) = self.kf.P[:3, :3].tolist()
+        return (*self.kf.x[:3].tolist(), a, b, c, d, e, f)
+
     def _set_P(self, P: np.ndarray) -> None:
         self.kf.P = 0.5 * (P + P.T)
 

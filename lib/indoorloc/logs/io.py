@@ -63,18 +63,30 @@ class Log:
 
         Ties keep the order of ``streams`` (by default the schema's order: motion
         before gyro before absolute fixes), then file order, so replays are repeatable.
+        An empty ``streams`` yields nothing.
         """
-        names = [s for s in (streams or tuple(STREAMS)) if s in self.streams and STREAMS[s].timed]
+        chosen = tuple(STREAMS) if streams is None else streams
+        names = [s for s in chosen if s in self.streams and STREAMS[s].timed]
         frames = [self.streams[s] for s in names]
         if not frames:
             return
         t = np.concatenate([f["t"].to_numpy(dtype=float) for f in frames])
         which = np.concatenate([np.full(len(f), i) for i, f in enumerate(frames)])
         row = np.concatenate([np.arange(len(f)) for f in frames])
-        order = np.lexsort((row, which, t))
-        records = [f.to_dict("records") for f in frames]
+        order = np.lexsort((row, which, t)).tolist()
+        # flat lists in frame order, indexed like t: a replay is one list lookup a message
+        records = [r for f in frames for r in _records(f)]
+        labels = [n for n, f in zip(names, frames, strict=True) for _ in range(len(f))]
+        t_s = t.tolist()
         for k in order:
-            yield Message(float(t[k]), names[which[k]], records[which[k]][row[k]])
+            yield Message(t_s[k], labels[k], records[k])
+
+
+def _records(frame: pd.DataFrame) -> list[dict]:
+    """The rows of ``frame`` as dicts of Python scalars (``to_dict("records")``, faster)."""
+    cols = list(frame.columns)
+    columns = (frame[c].tolist() for c in cols)
+    return [dict(zip(cols, vals, strict=True)) for vals in zip(*columns, strict=True)]
 
 
 def check_log(path: str | Path) -> tuple[Log | None, list[LogProblem]]:
