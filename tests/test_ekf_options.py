@@ -67,6 +67,27 @@ def test_every_block_together_tracks_and_keeps_P_symmetric_positive(log):
     assert abs(kv - 1.0) < 0.05 and abs(kw - 1.0) < 0.1  # the matched log's odometry is true
 
 
+@pytest.mark.parametrize(
+    "blocks", [("odometry_scales",), ("gyro_scale", "odometry_scales", "beacon_error")]
+)
+def test_the_array_path_equals_filterpy_with_blocks(log, blocks):
+    """State blocks on the fast array path and through filterpy (``dense=True``): the same
+    equations (floats written into F and Q there, :func:`unicycle_step` and
+    :func:`process_noise` here), so the same estimates to 1e-9, with fix thinning, a
+    fix latency and the shared-error weighting on too."""
+    p = replace(EKFParams(), min_fix_travel_m=0.02, beacon_latency_s=0.05, fix_var_factor=2.0)
+    fast = EKF(log.robot, log.meta, p, log.landmarks, blocks=blocks)
+    ref = EKF(log.robot, log.meta, p, log.landmarks, blocks=blocks, dense=True)
+    assert not fast.filterpy and ref.filterpy
+    a, b = localize(log, fast), localize(log, ref)
+    assert len(a) == len(b) > 1000
+    assert np.abs(a.to_numpy() - b.to_numpy()).max() < 1e-9
+    assert np.abs(fast.P - ref.P).max() < 1e-12 and np.abs(fast.kf.x - ref.kf.x).max() < 1e-9
+    nis = [np.array([r[2] for r in e.nis_log]) for e in (fast, ref)]
+    assert len(nis[0]) == len(nis[1]) > 50 and np.abs(nis[0] - nis[1]).max() < 1e-6
+    assert fast.fixes_skipped == ref.fixes_skipped > 0
+
+
 def test_an_unknown_block_is_named():
     with pytest.raises(ValueError, match=r"no state block 'odometry_scale'.*odometry_scales"):
         EKF(blocks=("odometry_scale",))

@@ -4,10 +4,18 @@ The filter of :mod:`indoorloc.fusion.ekf` (its docstring gives the model). One c
 configuration switches on its state blocks (:mod:`~indoorloc.fusion.ekf.options`); the
 registered methods are presets of it (:mod:`~indoorloc.fusion.ekf.presets`).
 
-The hot path (prediction, zero-rate update) is written in plain floats on the ten
-distinct entries of P: numpy's per-call overhead (~1 us) would cost more than the whole
-4x4 arithmetic. With state blocks (or ``dense=True``) the same equations run on a state
-vector through ``filterpy.kalman.ExtendedKalmanFilter``.
+Three ways to run the same equations, by configuration:
+
+* no state blocks: plain floats on the ten distinct entries of P (the hot path of
+  prediction and zero-rate update; numpy's per-call overhead, ~1 us, would cost more
+  than the whole 4x4 arithmetic);
+* state blocks: a state vector and P as arrays, the mean, Jacobian and noise of each
+  step in floats written into preallocated arrays (F = I but for a few entries), and
+  two matrix products for F P F^T;
+* ``dense=True``: the reference, through ``filterpy.kalman.ExtendedKalmanFilter`` with
+  the model functions of :mod:`~indoorloc.fusion.ekf.models` (:func:`unicycle_step`,
+  :func:`process_noise`). The tests check that all three agree; the speed benchmark
+  compares the fast paths with it.
 """
 
 from __future__ import annotations
@@ -79,7 +87,6 @@ _UPPER = np.array([0, 1, 2, 3, 5, 6, 7, 10, 11, 15])
 """Flat indices of a 4x4 matrix's upper triangle, row by row (the order of EKF._p)."""
 _FULL_FROM_UPPER = np.array([[0, 1, 2, 3], [1, 4, 5, 6], [2, 5, 7, 8], [3, 6, 8, 9]])
 """Where each entry of the full 4x4 P sits in EKF._p."""
-_EYE = {n: np.eye(n) for n in range(1, 11)}
 
 
 def _inv_small(S: np.ndarray) -> np.ndarray:
@@ -124,6 +131,35 @@ def _pad(H: np.ndarray, n: int) -> np.ndarray:
     return Hn
 
 
+def _heading_step(b: float, s: float, dt: float, w: float, gyro: bool):
+    """Heading increment over ``dt`` and its derivatives by the bias and the scale error:
+    ``(w - b) / (1 + s) dt`` from the gyro's raw rate ``w`` (Eq. 10), ``w dt`` from the
+    wheels'. Floats (:func:`unicycle_step` is the array form)."""
+    if not gyro:
+        return w * dt, 0.0, 0.0
+    k = 1.0 / (1.0 + s)
+    rate = (w - b) * k
+    return rate * dt, -dt * k, -rate * dt * k
+
+
+def _pose_noise(p: EKFParams, dt: float, dP: float, c: float, s: float, q_th: float):
+    """Q's pose block (q00, q01, q02, q11, q12, q22) for travel ``dP`` along the mid-point
+    heading (cos ``c``, sin ``s``): along/cross-track travel noise rotated to the room
+    frame, heading noise ``q_th`` entering x, y through the mid-point heading
+    (dx/dth = -dy/2, dy/dth = dx/2). Floats (:func:`process_noise` is the array form)."""
+    qa = p.travel_var_m2_per_m * abs(dP) + (p.travel_var_m2_per_s * dt if dP else 0.0)
+    ql = p.lateral_var_m2_per_m * abs(dP)
+    hx, hy = -0.5 * dP * s, 0.5 * dP * c
+    return (
+        qa * c * c + ql * s * s + q_th * hx * hx,
+        (qa - ql) * c * s + q_th * hx * hy,
+        q_th * hx,
+        qa * s * s + ql * c * c + q_th * hy * hy,
+        q_th * hy,
+        q_th,
+    )
+
+
 class _StatePassingEKF(ExtendedKalmanFilter):
     """filterpy's EKF with a non-linear mean: ``predict(u)`` sets x to ``u`` = f(x)."""
 
@@ -135,9 +171,9 @@ class EKF(Estimator):
     """Extended Kalman filter on (x, y, theta, gyro bias) and the state blocks configured.
 
     See :mod:`indoorloc.fusion.ekf` for the model. Without blocks the filter runs on
-    plain floats (the fast path); with blocks, or ``dense=True``, on a state vector
-    through ``filterpy.kalman.ExtendedKalmanFilter`` (the same equations: the tests
-    check that the two agree, and the speed benchmark compares them).
+    plain floats (the fast path); with blocks on a state vector and arrays; with
+    ``dense=True`` through ``filterpy.kalman.ExtendedKalmanFilter`` (the same equations:
+    the tests check that the three agree, and the speed benchmark compares them).
 
     Parameters
     ----------
@@ -152,7 +188,7 @@ class EKF(Estimator):
         ``"odometry_scales"``, ``"beacon_error"``, or their settings
         (:class:`GyroScaleParams`, ...).
     dense : bool
-        Run on the filterpy state vector even without blocks.
+        Run through filterpy (the reference), with or without blocks.
     """
 
     n_state = 4
@@ -202,10 +238,14 @@ class EKF(Estimator):
             if isinstance(b.params, BeaconErrorParams):  # the beacon's stated noise wins
                 b.params = resolve(self.meta, b.params)
         self.dense = bool(dense or self.blocks)
+        """Whether the state is a vector (``kf.x``, ``kf.P``), not the plain floats."""
+        self.filterpy = bool(dense)
+        """Whether the linear algebra runs through filterpy (the reference)."""
         self.n_state = 4
         for b in self.blocks:
             b.index, self.n_state = self.n_state, self.n_state + b.size
         self._block = {b.name: b for b in self.blocks}
+        self._scale = self._block.get("gyro_scale")
         if self.dense:
             self.kf = _StatePassingEKF(self.n_state, 1)
             self.kf.x = np.zeros(self.n_state)
@@ -244,6 +284,10 @@ class EKF(Estimator):
         )
         self.nis_log.clear()
         self.flips = self.resets = 0
+        n = self.n_state  # the arrays of the dense path's steps, reused (F = I + a few entries)
+        self._I, self._F, self._A = np.eye(n), np.eye(n), np.empty((n, n))
+        self._Q, self._g = np.zeros((n, n)), np.zeros(n)
+        self._g[2] = 1.0  # d theta / d(heading increment)
 
     @property
     def pose(self) -> np.ndarray:
@@ -267,6 +311,14 @@ class EKF(Estimator):
     @property
     def cov(self) -> np.ndarray:
         return self.P[:3, :3]
+
+    def estimate_row(self) -> tuple[float, ...]:
+        x = self._x
+        if self.dense:
+            (a, b, c), (_, d, e), (_, _, f) = self.kf.P[:3, :3].tolist()
+            return (x[0], x[1], x[2], a, b, c, d, e, f)
+        p = self._p
+        return (x[0], x[1], x[2], p[0], p[1], p[2], p[4], p[5], p[7])
 
     def _start_state(self, x4, P4) -> None:
         """The start state: pose and bias ``x4``, their covariance ``P4`` (4, 4), and each
@@ -385,13 +437,12 @@ class EKF(Estimator):
         ``w dt`` (the wheels' yaw rate); ``q_th`` is its variance.
         """
         if self.dense:
+            if self.filterpy:
+                return self._predict_filterpy(dt, dP, w, gyro, q_th)
             return self._predict_dense(dt, dP, w, gyro, q_th)
         p = self.params
         x, y, th, b = self._x
-        if gyro:
-            dth, f23 = (w - b) * dt, -dt  # f23 = d(dth)/d(bias)
-        else:
-            dth, f23 = w * dt, 0.0
+        dth, f23, _ = _heading_step(b, 0.0, dt, w, gyro)  # f23 = d(dth)/d(bias)
         m = th + 0.5 * dth
         c, s = math.cos(m), math.sin(m)
         dx, dy = dP * c, dP * s
@@ -418,22 +469,61 @@ class EKF(Estimator):
         n12 = a12 + f23 * a13
         n22 = a22 + f23 * a23
         n03, n13, n23 = a03, a13, a23
-        # Q: along/cross-track travel noise rotated to the room frame; heading noise enters
-        # x, y through the mid-point heading (dx/dth = -dy/2, dy/dth = dx/2).
-        qa = p.travel_var_m2_per_m * abs(dP) + (p.travel_var_m2_per_s * dt if dP else 0.0)
-        ql = p.lateral_var_m2_per_m * abs(dP)
-        hx, hy = -0.5 * dy, 0.5 * dx
-        n00 += qa * c * c + ql * s * s + q_th * hx * hx
-        n01 += (qa - ql) * c * s + q_th * hx * hy
-        n11 += qa * s * s + ql * c * c + q_th * hy * hy
-        n02 += q_th * hx
-        n12 += q_th * hy
-        n22 += q_th
-        self._p = (n00, n01, n02, n03, n11, n12, n13, n22, n23, p33 + p.bias_rw_var_rad2_s3 * dt)
+        q00, q01, q02, q11, q12, q22 = _pose_noise(p, dt, dP, c, s, q_th)
+        self._p = (
+            n00 + q00, n01 + q01, n02 + q02, n03, n11 + q11, n12 + q12, n13, n22 + q22, n23,
+            p33 + p.bias_rw_var_rad2_s3 * dt,
+        )  # fmt: skip
 
     def _predict_dense(self, dt: float, dP: float, w: float, gyro: bool, q_th: float) -> None:
-        """:meth:`_predict` on the state vector: :func:`unicycle_step` (with the gyro
-        scale as its fifth state when carried), then each block's dynamics."""
+        """:meth:`_predict` on the state vector and arrays: the blocks' inputs, the
+        kinematic states' mean, Jacobian and noise in floats (those of
+        :func:`unicycle_step` and :func:`process_noise`, with the gyro scale as the fifth
+        state when carried) written into the reused F and Q, each block's dynamics, then
+        P <- F P F^T + Q (two products: numpy's per-call cost, not the arithmetic,
+        dominates at this size)."""
+        kf, blocks = self.kf, self.blocks
+        x = kf.x
+        dP_in, w_in = dP, w
+        for b in blocks:
+            dP_in, w_in = b.motion(x, dP_in, w_in, gyro)
+        dP_in, w_in = float(dP_in), float(w_in)
+        px, py, th, bias = self._x
+        scale = self._scale
+        sc = float(x[4]) if scale else 0.0
+        dth, f_b, f_s = _heading_step(bias, sc, dt, w_in, gyro)
+        m = th + 0.5 * dth
+        c, s = math.cos(m), math.sin(m)
+        dx, dy = dP_in * c, dP_in * s
+        gx, gy = -0.5 * dy, 0.5 * dx  # d(x, y) / d(heading increment)
+        F, Q, g = self._F, self._Q, self._g
+        np.copyto(F, self._I)
+        Q.fill(0.0)
+        x_new = x.copy()
+        x_new[0], x_new[1], x_new[2] = px + dx, py + dy, _wrap(th + dth)
+        F[0, 2], F[1, 2] = -dy, dx
+        F[0, 3], F[1, 3], F[2, 3] = gx * f_b, gy * f_b, f_b
+        if scale:  # Eq. 11: a Gauss-Markov scale error
+            phi = math.exp(-dt / scale.params.time_constant_s)
+            F[0, 4], F[1, 4], F[2, 4], F[4, 4] = gx * f_s, gy * f_s, f_s, phi
+            x_new[4] = phi * sc
+        q00, q01, q02, q11, q12, q22 = _pose_noise(self.params, dt, dP_in, c, s, q_th)
+        Q[0, 0], Q[1, 1], Q[2, 2] = q00, q11, q22
+        Q[0, 1] = Q[1, 0] = q01
+        Q[0, 2] = Q[2, 0] = q02
+        Q[1, 2] = Q[2, 1] = q12
+        Q[3, 3] = self.params.bias_rw_var_rad2_s3 * dt
+        g[0], g[1] = gx, gy
+        for b in blocks:
+            b.predict(x, x_new, F, Q, dt, dP, w, gyro, g)
+        P = np.dot(np.dot(F, kf.P, out=self._A), F.T)
+        P += Q
+        kf.x, kf.P, kf.F = x_new, P, F
+        self._x = x_new[:4].tolist()
+
+    def _predict_filterpy(self, dt: float, dP: float, w: float, gyro: bool, q_th: float) -> None:
+        """:meth:`_predict` through filterpy: :func:`unicycle_step` (with the gyro scale
+        as its fifth state when carried), :func:`process_noise`, each block's dynamics."""
         x, n = self.kf.x, self.n_state
         dP_in, w_in = dP, w
         for b in self.blocks:
@@ -657,9 +747,12 @@ class EKF(Estimator):
 
     def _update(self, t_s: float, stream: str, innov, H, R) -> bool:
         """Gated Joseph-form update with innovation ``innov`` (angles already wrapped)."""
+        if self.filterpy:
+            return self._update_filterpy(t_s, stream, innov, H, R)
         if self.dense:
-            return self._update_dense(t_s, stream, innov, H, R)
-        P = self.P
+            P, H = self.kf.P, _pad(H, self.n_state)
+        else:
+            P = self.P
         PHt = P @ H.T
         S = H @ PHt + R
         Sinv = _inv_small(S)
@@ -671,13 +764,20 @@ class EKF(Estimator):
             return False
         K = PHt @ Sinv
         dx = K @ innov
+        IKH = self._I - K @ H
+        P = IKH @ P @ IKH.T + K @ R @ K.T
+        if self.dense:
+            x = self.kf.x + dx
+            x[2] = _wrap(x[2])
+            self.kf.x, self.kf.P = x, 0.5 * (P + P.T)
+            self._x = x[:4].tolist()
+            return True
         x = self._x
         self._x = [x[0] + dx[0], x[1] + dx[1], _wrap(x[2] + dx[2]), x[3] + dx[3]]
-        IKH = _EYE[self.n_state] - K @ H
-        self._set_P(IKH @ P @ IKH.T + K @ R @ K.T)
+        self._set_P(P)
         return True
 
-    def _update_dense(self, t_s: float, stream: str, innov, H, R) -> bool:
+    def _update_filterpy(self, t_s: float, stream: str, innov, H, R) -> bool:
         """:meth:`_update` through filterpy (its Joseph form); H may leave out the
         trailing states (zero columns)."""
         Hn = _pad(H, self.n_state)

@@ -289,10 +289,11 @@ class OdometryScales(StateBlock):
 
     def predict(self, x, x_new, F, Q, dt, dP, w, gyro, g_th):
         i = self.index
-        m = x[2] + 0.5 * _wrap(x_new[2] - x[2])
+        th = float(x[2])  # floats: numpy's scalars cost more per operation than the maths
+        m = th + 0.5 * _wrap(float(x_new[2]) - th)
         F[0, i], F[1, i] = dP * math.cos(m), dP * math.sin(m)  # d(x, y)/d k_v
         if not gyro:
-            F[:4, i + 1] = g_th[:4] * w * dt  # the turn k_w w dt enters like heading noise
+            F[:4, i + 1] = g_th[:4] * (w * dt)  # the turn k_w w dt enters like heading noise
         Q[i, i] = Q[i + 1, i + 1] = self.params.rw_var_per_m * abs(dP)
 
     def landmark(self, x, pred, H, landmark_xy):
