@@ -26,11 +26,13 @@ from indoorloc.logs import Log, read_log
 from indoorloc.report import (
     JUMP_MARGIN_S,
     JUMP_MERGE_S,
+    analyse,
     applicable_methods,
     error_by_fix_age,
     fix_error_correlation,
     fix_offset_from_reference,
     jump_spans,
+    recommended_verdict,
     reference_std_m,
     reported_track,
     scored_mask,
@@ -194,6 +196,19 @@ def test_command_calibration_recovers_delay_and_scales(seed):
     assert abs(cal.omega_scale - KW) < 0.02
     fixed = apply_command_calibration(command_log(seed), cal)
     assert fixed.meta["command_calibration"]["delay_s"] == cal.delay_s
+
+
+def test_analyse_takes_the_verdicts_run_instead_of_running_it_again():
+    """The report's verdict and its table of every estimator share one run of the
+    recommended estimator: the same estimate and scores as running it twice."""
+    log = command_log(1)
+    verdict = recommended_verdict(log)
+    once = analyse(log, ["recommended", "ekf"], (), verdict=verdict)
+    twice = analyse(log, ["recommended", "ekf"], ())
+    assert once.filters["recommended"] is verdict["estimator"]
+    assert twice.filters["recommended"] is not verdict["estimator"]
+    pd.testing.assert_frame_equal(once.estimates["recommended"], twice.estimates["recommended"])
+    pd.testing.assert_frame_equal(once.scores, twice.scores)
 
 
 def test_scale_ekf_learns_the_odometry_and_range_scales():

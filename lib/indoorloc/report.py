@@ -181,7 +181,8 @@ def recommended_verdict(log: Log) -> dict:
     ``divergence_spans_s``), its ``ate_rmse_m`` and ``nees_mean`` on the scored rows
     where the log has a reference (NaN otherwise), the ``estimate`` itself, and
     ``warnings``: divergence spans, streams the estimator does not use, sensors whose
-    noise the log does not state (the filter's defaults stand in).
+    noise the log does not state (the filter's defaults stand in); ``estimator``, the
+    estimator after its run (:func:`analyse` takes it instead of running it again).
     """
     est = fusion.make(fusion.DEFAULT_METHOD, log)
     frame = fusion.localize(log, est)
@@ -219,6 +220,7 @@ def recommended_verdict(log: Log) -> dict:
         "nees_mean": nees_mean,
         "warnings": warnings_,
         "estimate": track,
+        "estimator": est,
     }
 
 
@@ -346,6 +348,7 @@ def analyse(
     mount: MountCalibration | str | None = "auto",
     points: bool = False,
     options: dict[str, dict] | None = None,
+    verdict: dict | None = None,
 ) -> Analysis:
     """Prepare ``log`` (``mount`` as for :func:`prepare`), run ``methods`` (default: every
     applicable one) online, and the ``smoothed`` ones among them offline too; score them
@@ -357,7 +360,8 @@ def analyse(
     method (e.g. ``{"ekf_scale": {"params": ...}}``), for the online and smoothed runs.
     The recommended estimator (:data:`~indoorloc.fusion.DEFAULT_METHOD`) is given the
     log as it came, since it calibrates itself (its estimate is reported through the
-    mount it estimated).
+    mount it estimated); ``verdict``, :func:`recommended_verdict` of the same log, stands
+    for that run (no second run of it) unless ``points`` or ``options`` change it.
     """
     ready, cal = prepare(log, mount)
     if points:
@@ -366,11 +370,16 @@ def analyse(
     kw = options or {}
     # the recommended estimator calibrates itself: it is handed the log as it came
     source = {m: log if m == fusion.DEFAULT_METHOD and not points else ready for m in names}
-    filters = {m: fusion.make(m, source[m], **kw.get(m, {})) for m in names}
-    estimates = {
-        m: reported_track(Log(f.meta, source[m].streams), fusion.localize(source[m], f))
-        for m, f in filters.items()
-    }
+    ran = {}
+    if verdict is not None and not points and fusion.DEFAULT_METHOD not in kw:
+        ran[fusion.DEFAULT_METHOD] = (verdict["estimator"], verdict["estimate"])
+    filters, estimates = {}, {}
+    for m in names:
+        if m in ran:
+            filters[m], estimates[m] = ran[m]
+            continue
+        f = filters[m] = fusion.make(m, source[m], **kw.get(m, {}))
+        estimates[m] = reported_track(Log(f.meta, source[m].streams), fusion.localize(source[m], f))
     for m in smoothed:
         if m in names:
             estimates[f"{m}+rts"] = reported_track(ready, smooth(ready, m, **kw.get(m, {})))
