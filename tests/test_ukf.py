@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import copy
 import math
 from dataclasses import replace
 
@@ -11,6 +12,7 @@ import pytest
 from indoorloc.evaluation import associate, nees
 from indoorloc.experiments.consistent_filter import MatchedConfig, matched_log
 from indoorloc.fusion import localize, make
+from indoorloc.fusion.ekf import process_noise, unicycle_step
 from indoorloc.fusion.ukf import UKF, _state_mean
 from indoorloc.geometry import angle_diff
 from indoorloc.logs import Log
@@ -71,3 +73,22 @@ def test_ukf_gates_a_wild_fix_and_keeps_P_symmetric():
     assert not nis[np.isclose(nis.t, b.t[20])].accepted.any()
     assert np.array_equal(est.P, est.P.T)
     assert np.linalg.eigvalsh(est.P).min() > 0
+
+
+@pytest.mark.parametrize("gyro", [True, False])
+def test_predict_moves_every_sigma_point_as_filterpy_would(gyro):
+    """The UKF's prediction with all sigma points moved at once equals filterpy's own
+    ``predict``, which moves them one by one through :func:`unicycle_step`."""
+    rng = np.random.default_rng(4)
+    est = UKF()
+    est.start(0.0, (0.3, -0.2, 3.1))  # a heading near the cut
+    A = rng.normal(size=(4, 4)) * [0.05, 0.05, 0.2, 0.01]
+    est._set_P(A @ A.T + 1e-6 * np.eye(4))
+    ref = copy.deepcopy(est.kf)
+    dt, dP, w, q_th = 0.1, 0.05, 0.4, 1e-5
+    est._predict(dt, dP, w, gyro, q_th)
+    x_new, _, g = unicycle_step(ref.x, dt, dP, w, gyro)
+    ref.Q = process_noise(est.params, ref.x, x_new, dt, dP, q_th, g)
+    ref.predict(dt=dt, fx=lambda s, _dt: unicycle_step(s, dt, dP, w, gyro)[0])
+    assert np.abs(est.kf.x - ref.x).max() < 1e-12
+    assert np.abs(est.kf.P - 0.5 * (ref.P + ref.P.T)).max() < 1e-12

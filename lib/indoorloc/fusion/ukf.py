@@ -20,7 +20,7 @@ from filterpy.kalman import unscented_transform as ut
 
 from ..geometry import wrap_angle
 from .base import register_method
-from .ekf import EKF, EKFParams, _wrap, process_noise, unicycle_step
+from .ekf import EKF, EKFParams, _wrap, process_noise, unicycle_mean, unicycle_step
 
 __all__ = ["UKF"]
 
@@ -102,11 +102,19 @@ class UKF(EKF):
 
     # --- prediction -----------------------------------------------------------------------
     def _predict(self, dt: float, dP: float, w: float, gyro: bool, q_th: float) -> None:
-        x = self.kf.x
+        """filterpy's ``predict`` (sigma points through the motion model, their circular
+        mean and wrapped spread, plus Q), with every sigma point moved at once
+        (:func:`unicycle_mean`): filterpy calls the model once per point."""
+        kf = self.kf
+        x = kf.x
         x_new, _, g_th = unicycle_step(x, dt, dP, w, gyro)
-        self.kf.Q = process_noise(self.params, x, x_new, dt, dP, q_th, g_th)
-        self.kf.predict(dt=dt, fx=lambda s, _dt: unicycle_step(s, dt, dP, w, gyro)[0])
-        self.kf.P = 0.5 * (self.kf.P + self.kf.P.T)
+        kf.Q = process_noise(self.params, x, x_new, dt, dP, q_th, g_th)
+        sigmas = unicycle_mean(kf.points_fn.sigma_points(x, kf.P), dt, dP, w, gyro)
+        mean = _state_mean(sigmas, kf.Wm)
+        d = sigmas - mean
+        d[:, 2] = _wrap(d[:, 2])
+        P = (d * kf.Wc[:, None]).T @ d + kf.Q
+        kf.x, kf.P, kf.sigmas_f = mean, 0.5 * (P + P.T), sigmas
 
     # --- updates --------------------------------------------------------------------------
     def _ukf_update(self, t_s: float, stream: str, z, R, hx, angle_idx) -> bool:

@@ -71,6 +71,7 @@ from .models import (
     landmark_model,
     process_noise,
     sensor_xy,
+    unicycle_mean,
     unicycle_step,
 )
 from .models import _landmark_map as _landmark_map
@@ -110,5 +111,6 @@ __all__ = [
     "sensor_mount",
     "sensor_param",
     "sensor_xy",
+    "unicycle_mean",
     "unicycle_step",
 ]

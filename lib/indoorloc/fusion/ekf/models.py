@@ -25,6 +25,7 @@ __all__ = [
     "landmark_model",
     "process_noise",
     "sensor_xy",
+    "unicycle_mean",
     "unicycle_step",
 ]
 
@@ -138,6 +139,20 @@ def unicycle_step(x, dt: float, dP: float, w: float, gyro: bool, scale_tau_s=Non
         F[4, 4] = phi
         x_new[4] = phi * s
     return x_new, F, g_th
+
+
+def unicycle_mean(X, dt: float, dP: float, w: float, gyro: bool) -> np.ndarray:
+    """:func:`unicycle_step`'s mean for each row of ``X`` (k, 4): many states at once
+    (a UKF's sigma points), in one pass of array arithmetic."""
+    X = np.asarray(X, dtype=float)
+    th = X[:, 2]
+    dth = (w - X[:, 3]) * dt if gyro else np.full(len(X), w * dt)
+    m = th + 0.5 * dth
+    out = X.copy()
+    out[:, 0] += dP * np.cos(m)
+    out[:, 1] += dP * np.sin(m)
+    out[:, 2] = _wrap(th + dth)
+    return out
 
 
 def process_noise(p: EKFParams, x, x_new, dt: float, dP: float, q_th: float, g_th) -> np.ndarray:
