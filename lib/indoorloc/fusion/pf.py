@@ -38,7 +38,7 @@ import numpy as np
 from ..geometry import wrap_angle
 from ..logs.sensors import sensor_mount
 from .base import MOTION, Estimator, register_method
-from .ekf import BeaconNoise, EKFParams, _calibration, _landmark_map, motion_input
+from .ekf import BeaconNoise, EKFParams, _calibration, _landmark_map, _wrap, motion_input
 from .noise import beacon_variances, landmark_variances, resolve
 
 __all__ = ["PFParams", "ParticleFilter", "low_variance_resample"]
@@ -164,17 +164,25 @@ class ParticleFilter(Estimator):
         e[:, 2] = wrap_angle(e[:, 2])
         self._mean, self._cov = mean, (e * w[:, None]).T @ e
 
+    def _pose_now(self) -> tuple[float, float, float]:
+        mx, my, mth = self._mean.tolist()
+        dx, dy, dth = self._pending
+        c, s = math.cos(mth), math.sin(mth)
+        return mx + c * dx - s * dy, my + s * dx + c * dy, _wrap(mth + dth)
+
     @property
     def pose(self) -> np.ndarray:
         """Weighted mean of the particles moved by the motion not yet applied to them."""
-        m = self._mean
-        dx, dy, dth = self._pending
-        c, s = math.cos(m[2]), math.sin(m[2])
-        return np.array([m[0] + c * dx - s * dy, m[1] + s * dx + c * dy, wrap_angle(m[2] + dth)])
+        return np.array(self._pose_now())
 
     @property
     def cov(self) -> np.ndarray:
         return self._cov + np.diag(self._pending_var)  # pending noise, roughly axis-aligned
+
+    def estimate_row(self) -> tuple[float, ...]:
+        (a, b, c), (_, d, e), (_, _, f) = self._cov.tolist()
+        va, vl, vt = self._pending_var  # cov's diagonal, in floats
+        return (*self._pose_now(), a + va, b, c, d + vl, e, f + vt)
 
     # --- motion -------------------------------------------------------------------------
     def on_odometry(self, t_s: float, d: dict):
