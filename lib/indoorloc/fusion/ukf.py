@@ -31,6 +31,12 @@ def _state_mean(sigmas, Wm):
     return x
 
 
+def _upper_cholesky(A):
+    # filterpy's default, scipy.linalg.cholesky: the same factor U (U^T U = A), but its
+    # argument checks cost more than the factorisation of a 4x4
+    return np.linalg.cholesky(A).T
+
+
 def _state_residual(a, b):
     d = np.subtract(a, b)
     d[2] = _wrap(d[2])
@@ -64,7 +70,9 @@ class UKF(EKF):
         beta: float = 2.0,
         kappa: float = 0.0,
     ):
-        points = MerweScaledSigmaPoints(4, alpha, beta, kappa, subtract=_state_residual)
+        points = MerweScaledSigmaPoints(
+            4, alpha, beta, kappa, sqrt_method=_upper_cholesky, subtract=_state_residual
+        )
         self.kf = UnscentedKalmanFilter(
             dim_x=4,
             dim_z=3,
