@@ -43,6 +43,7 @@ from .models import (
     beacon_model,
     landmark_model,
     process_noise,
+    sensor_xy,
     unicycle_step,
 )
 from .options import BeaconErrorParams, EKFParams, make_blocks
@@ -632,7 +633,7 @@ class EKF(Estimator):
         if self.motion.stale:
             self.fixes_stale += 1
             return None
-        (sx, sy, _), _ = beacon_model(self._x, self.landmark_mount)
+        sx, sy = sensor_xy(self._x, self.landmark_mount)
         return None if math.hypot(lm[0] - sx, lm[1] - sy) < 1e-3 else lm
 
     def _fix_outcome(self, ok: bool, zx: float, zy: float, z_th: float, R) -> bool:
