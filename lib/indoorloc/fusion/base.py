@@ -61,9 +61,6 @@ COV_COLUMNS = ("cov_xx", "cov_xy", "cov_xt", "cov_yy", "cov_yt", "cov_tt")
 
 HEALTH_RANK = {code: i for i, code in enumerate(HEALTH_CODES)}
 
-_COV_INDEX = (np.array([0, 0, 0, 1, 1, 2]), np.array([0, 1, 2, 1, 2, 2]))
-"""Where the entries of :data:`COV_COLUMNS` sit in a 3x3 covariance."""
-
 
 class Estimator(ABC):
     """An online pose estimator for a differential-drive robot.
@@ -107,8 +104,8 @@ class Estimator(ABC):
     def estimate_row(self) -> tuple[float, ...]:
         """:attr:`pose` and the distinct entries of :attr:`cov` (:data:`COV_COLUMNS`) as
         floats: one row of :func:`localize`'s table. A method may give them faster."""
-        c = self.cov
-        return (*self.pose.tolist(), *c[_COV_INDEX].tolist())
+        (a, b, c), (_, d, e), (_, _, f) = self.cov.tolist()
+        return (*self.pose.tolist(), a, b, c, d, e, f)
 
     def handles(self, stream: str) -> bool:
         """Whether :meth:`process` can use a message of ``stream``; :func:`localize`
