@@ -16,9 +16,9 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 
-from ..geometry import wrap_angle
 from ..logs import Log
 from .base import COV_COLUMNS, localize, make
+from .ekf import _wrap  # a float's wrap: geometry.wrap_angle's numpy round trip costs more
 
 __all__ = ["smooth"]
 
@@ -57,9 +57,9 @@ def smooth(log: Log, method: str = "ekf_scale", **kwargs) -> pd.DataFrame:
             _, _, _, F, x_prior, P_prior = steps[j + 1]
             C = np.linalg.solve(P_prior, F @ post_P[j]).T
             d = xs - x_prior
-            d[2] = wrap_angle(d[2])
+            d[2] = _wrap(float(d[2]))
             xs = post_x[j] + C @ d
-            xs[2] = wrap_angle(xs[2])
+            xs[2] = _wrap(float(xs[2]))
             Ps = post_P[j] + C @ (Ps - P_prior) @ C.T
             Ps = 0.5 * (Ps + Ps.T)
         out[j] = (steps[j][0], *xs[:3], Ps[0, 0], Ps[0, 1], Ps[0, 2], Ps[1, 1], Ps[1, 2], Ps[2, 2])
