@@ -72,6 +72,7 @@ from .models import (
     landmark_model,
     process_noise,
     sensor_xy,
+    unicycle_mean,
     unicycle_step,
 )
 from .models import _landmark_map as _landmark_map
@@ -113,5 +114,6 @@ __all__ = [
     "sensor_mount",
     "sensor_param",
     "sensor_xy",
+    "unicycle_mean",
     "unicycle_step",
 ]
