@@ -68,7 +68,12 @@ def test_every_block_together_tracks_and_keeps_P_symmetric_positive(log):
 
 
 @pytest.mark.parametrize(
-    "blocks", [("odometry_scales",), ("gyro_scale", "odometry_scales", "beacon_error")]
+    "blocks",
+    [
+        ("odometry_scales",),
+        ("gyro_scale", "odometry_scales", "beacon_error"),
+        ("odometry_scales", "beacon_error", "beacon_geometry"),  # the Northstar default
+    ],
 )
 def test_the_array_path_equals_filterpy_with_blocks(log, blocks):
     """State blocks on the fast array path and through filterpy (``dense=True``): the same
