@@ -68,3 +68,16 @@ def test_table2_classical_rows_are_marked_fitted():
     verdicts = {(r["case"], r["what"]): r["verdict"] for r in rows}
     assert verdicts[("low speed", "classical")] == "fitted"
     assert verdicts[("high speed", "linear")] == "reproduced"
+
+
+def test_northstar_rows_quote_the_sensors_chapter_comparison_and_are_all_fitted():
+    comparison = [
+        {"key": "mean position within 2 m", "quantity": "mean position within 2 m",
+         "unit": "cm", "model": 6.01, "thesis": 6.0},
+        {"key": "sign-flip rate at 1.5 m", "quantity": "sign-flip rate at 1.5 m",
+         "unit": "%", "model": 1.77, "thesis": None},
+    ]  # fmt: skip
+    rows = rep.northstar_rows(comparison)
+    assert [r["ours"] for r in rows] == ["6.01 cm", "1.77 %"]
+    assert {r["verdict"] for r in rows} == {"fitted"}
+    assert all(r["why"] for r in rows)

@@ -35,7 +35,14 @@ from ..geometry import wrap_angle
 from ..sensors.northstar import Northstar, NorthstarParams, Projector
 from . import register
 
-__all__ = ["THESIS", "accuracy_curve", "fit", "northstar_accuracy", "residuals"]
+__all__ = [
+    "THESIS",
+    "accuracy_curve",
+    "fit",
+    "northstar_accuracy",
+    "residuals",
+    "thesis_comparison",
+]
 
 THESIS = {
     "mean_within_2m": {"position_m": 0.06, "heading_deg": 4.0},
@@ -184,8 +191,8 @@ def _from_vector(base: NorthstarParams, v) -> NorthstarParams:
     return replace(base, **{k: float(x) for k, x in zip(_FREE, e, strict=True)})
 
 
-def residuals(curve: dict) -> dict:
-    """Log-ratios model / thesis for each fitted figure (0 = exact)."""
+def _pairs(curve: dict) -> dict:
+    """(model, target) for each fitted figure, in SI units and fractions."""
     d = np.asarray(curve["distance_m"])
     inside = (d > 0) & (d <= 2.0 + 1e-9)
     i15, i2, i25 = (int(np.argmin(abs(d - x))) for x in (1.5, 2.0, 2.5))
@@ -209,7 +216,12 @@ def residuals(curve: dict) -> dict:
         "frame spread at 2.5 m": (curve["frame_spread_m"][i25], th["frame_spread_at_2p5m_m"]),
         "sign-flip rate at 1.5 m": (curve["sign_flip_rate"][i15], SIGN_FLIP_ONSET),
     }
-    return {k: float(np.log(m / t)) for k, (m, t) in pairs.items()}
+    return pairs
+
+
+def residuals(curve: dict) -> dict:
+    """Log-ratios model / thesis for each fitted figure (0 = exact)."""
+    return {k: float(np.log(m / t)) for k, (m, t) in _pairs(curve).items()}
 
 
 def fit(
@@ -241,6 +253,52 @@ def fit(
     fitted = _from_vector(base, res.x)
     curve = accuracy_curve(fitted, _FIT_DISTANCES, n_installations, n_bearings, seed=seed)
     return fitted, {"residuals": residuals(curve), "evaluations": int(res.nfev)}
+
+
+_QUANTITY = {"sign-flip rate at 1.5 m": "wrong-signed frames at 1.5 m"}
+
+COMPARISON_SEED = 1
+"""Seed of the installations the model is compared on: not the fit's own (seed 0)."""
+
+
+def thesis_comparison(
+    params: NorthstarParams | None = None,
+    seed: int = COMPARISON_SEED,
+    n_installations: int = 16,
+) -> list[dict]:
+    """The model beside each thesis figure it was fitted to, in the thesis's units.
+
+    The one comparison the book quotes (the sensors chapter's table and the reproduction
+    scorecard): the fit's test distances, ``n_installations`` installations other than
+    the fit's. Each row: ``key`` (as in :func:`residuals`), ``quantity``, ``unit``,
+    ``model``, ``thesis`` (None where the thesis gives no number).
+    """
+    curve = accuracy_curve(params or NorthstarParams(), _FIT_DISTANCES, n_installations,
+                           seed=seed)  # fmt: skip
+    model = {k: float(m) for k, (m, _) in _pairs(curve).items()}
+    th = THESIS
+    targets = {
+        "mean position within 2 m": ("cm", 100, th["mean_within_2m"]["position_m"]),
+        "mean heading within 2 m": ("deg", 1, th["mean_within_2m"]["heading_deg"]),
+        "p95 position at 2 m": ("cm", 100, th["up_to_at_2m"]["position_m"]),
+        "p95 heading at 2 m": ("deg", 1, th["up_to_at_2m"]["heading_deg"]),
+        "p95 position at 2.5 m": ("cm", 100, th["up_to_at_2p5m"]["position_m"]),
+        "p95 heading at 2.5 m": ("deg", 1, th["up_to_at_2p5m"]["heading_deg"]),
+        "frame spread at 2.5 m": ("cm", 100, th["frame_spread_at_2p5m_m"]),
+        "sign-flip rate at 1.5 m": ("%", 100, None),
+    }
+    rows = []
+    for key, (unit, scale, thesis) in targets.items():
+        rows.append(
+            {
+                "key": key,
+                "quantity": _QUANTITY.get(key, key.replace("p95", "up to,")),
+                "unit": unit,
+                "model": scale * model[key],
+                "thesis": None if thesis is None else scale * thesis,
+            }
+        )
+    return rows
 
 
 @register("northstar-accuracy", "Northstar error and sign flips against distance (Sec. 4.7)")

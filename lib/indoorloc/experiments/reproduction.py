@@ -44,17 +44,13 @@ FITTED = {
     ("Table 2", "low", "classical"): "the rig's sampling jitter was chosen to land this row",
     ("Table 2", "high", "classical"): "the rig's sampling jitter was chosen to land this row",
     ("Sec. 4.5", "linear law", "convergence"): "the motor's inertia was fitted to it",
-    ("Sec. 4.7", "Northstar", "mean within 2 m"): (
-        "the Northstar model's parameters were fitted to the thesis's Northstar figures"
-    ),
-    ("Sec. 4.7", "Northstar", "largest at 2 m"): (
-        "the Northstar model's parameters were fitted to the thesis's Northstar figures"
-    ),
-    ("Sec. 4.7", "Northstar", "largest at 2.5 m"): (
-        "the Northstar model's parameters were fitted to the thesis's Northstar figures"
+    ("Sec. 4.7", "Northstar"): (
+        "the Northstar model's nine parameters were fitted to these figures"
     ),
 }
 """Items whose agreement with the thesis was put into the simulation, with why."""
+
+_NORTHSTAR_FITTED = ("Sec. 4.7", "Northstar")
 
 _DISAGREE_REASONS = {
     "experiment 2": (
@@ -173,36 +169,28 @@ def table2_rows(speed: dict) -> list[dict]:
     return rows
 
 
-def northstar_rows(curve: dict) -> list[dict]:
-    """The thesis's Northstar figures (Sec. 4.7) against the model's error curve."""
-    from .northstar import THESIS
+def northstar_rows(comparison: list[dict]) -> list[dict]:
+    """The thesis's Northstar figures (Sec. 4.7) beside the model's, every one fitted.
 
-    d = curve["distance_m"]
-
-    def at(series, distance_m):
-        return series[d.index(distance_m)]
-
-    inside = [m for dist, m in zip(d, curve["position_error_m"]["mean"], strict=True)
-              if dist < 2.0]  # fmt: skip
-    cases = (
-        ("mean within 2 m", THESIS["mean_within_2m"]["position_m"], sum(inside) / len(inside)),
-        ("largest at 2 m", THESIS["up_to_at_2m"]["position_m"],
-         at(curve["position_error_m"]["p95"], 2.0)),
-        ("largest at 2.5 m", THESIS["up_to_at_2p5m"]["position_m"],
-         at(curve["position_error_m"]["p95"], 2.5)),
-    )  # fmt: skip
+    ``comparison`` is :func:`indoorloc.experiments.northstar.thesis_comparison`, the
+    table the sensors chapter shows, so the two pages quote the same numbers.
+    """
     rows = []
-    for what, thesis_m, ours_m in cases:
-        key = ("Sec. 4.7", "Northstar", what)
+    for r in comparison:
+        if r["thesis"] is None:
+            thesis = "from 1.5 m, no rate given"
+            why = "the model was fitted to a rate we chose, 2 % at 1.5 m"
+        else:
+            thesis, why = f"{r['thesis']:.3g} {r['unit']}", FITTED[_NORTHSTAR_FITTED]
         rows.append(
             _row(
                 "Sec. 4.7, Northstar",
-                "position error",
-                what,
-                f"{100 * thesis_m:.3g} cm",
-                f"{100 * ours_m:.3g} cm",
-                "fitted" if key in FITTED else "reproduced",
-                FITTED.get(key, ""),
+                "position" if r["unit"] == "cm" else "heading",
+                r["quantity"],
+                thesis,
+                f"{r['model']:.3g} {r['unit']}",
+                "fitted",
+                why,
             )
         )
     return rows
@@ -211,18 +199,22 @@ def northstar_rows(curve: dict) -> list[dict]:
 def scorecard(seeds: int = 8, executor=None) -> pd.DataFrame:
     """One row per thesis item: the thesis's number, ours, and a verdict (:data:`VERDICTS`).
 
-    Runs the registered experiments ``table3`` (``seeds`` seeds), ``speed-estimation``,
-    ``northstar-accuracy`` and ``navigation`` through :func:`~indoorloc.experiments.
-    montecarlo.run_trials`, so each is computed once per version of the library.
+    Runs the registered experiments ``table3`` (``seeds`` seeds), ``speed-estimation``
+    and ``navigation`` through :func:`~indoorloc.experiments.montecarlo.run_trials`, so
+    each is computed once per version of the library, and takes the Northstar figures
+    from :func:`~indoorloc.experiments.northstar.thesis_comparison`, as the sensors
+    chapter does.
     """
     from .montecarlo import run_trials
     from .table3 import aggregate, table3_configs, table3_trial
 
     configs = table3_configs(seed=0, seeds=seeds)
     table = aggregate(run_trials(table3_trial, configs, executor=executor), configs)
-    names = ("speed-estimation", "northstar-accuracy", "navigation")
-    speed, curve, nav = run_trials(_experiment, [{"name": n} for n in names], executor=executor)
-    rows = [*table2_rows(speed), *northstar_rows(curve), *table3_rows(table),
+    from .northstar import thesis_comparison
+
+    names = ("speed-estimation", "navigation")
+    speed, nav = run_trials(_experiment, [{"name": n} for n in names], executor=executor)
+    rows = [*table2_rows(speed), *northstar_rows(thesis_comparison()), *table3_rows(table),
             *table3_claims(table)]  # fmt: skip
     rows.append(
         _row(
