@@ -6,6 +6,7 @@ import numpy as np
 
 from ..evaluation import associate
 from .figures import figure
+from .tables import method_name
 
 __all__ = ["exp2_paths_and_headings", "qr_settings"]
 
@@ -35,9 +36,9 @@ def exp2_paths_and_headings(truth, estimates: dict):
     ax.plot(truth.x, truth.y, color="0.6", lw=5, label="truth")
     for m, e in estimates.items():
         style = {"lw": 1.2, **_STYLE.get(m, {})}
-        ax.plot(e.x, e.y, label=m, **style)
+        ax.plot(e.x, e.y, label=method_name(m), **style)
         a = associate(truth, e)
-        bx.plot(a.t_s, np.degrees(a.heading_error_rad), label=m, **style)
+        bx.plot(a.t_s, np.degrees(a.heading_error_rad), label=method_name(m), **style)
     ax.set_xlabel("x (m)")
     ax.set_ylabel("y (m)")
     ax.set_aspect("equal", adjustable="datalim")

@@ -13,7 +13,35 @@ import numpy as np
 import pandas as pd
 from pandas.io.formats.style import Styler
 
-__all__ = ["significant", "table"]
+__all__ = ["METHOD_NAMES", "method_name", "significant", "table"]
+
+METHOD_NAMES = {
+    "odometry": "odometry",
+    "calibrated_odometry": "calibrated odometry",
+    "gyrodometry": "gyrodometry (thesis's filter)",
+    "gyrodometry_switching": "gyrodometry (switching rule)",
+    "northstar": "Northstar",
+    "northstar_within_2m": "Northstar within 2 m",
+    "northstar_at_3m": "Northstar at 3 m",
+    "method1": "method 1",
+    "method2": "method 2",
+    "ekf": "EKF",
+    "ekf+rts": "EKF + RTS smoother",
+    "ekf_coloured": "EKF, coloured beacon errors",
+    "ekf_coloured_thinned": "EKF, coloured errors, thinned fixes",
+    "ukf": "UKF",
+    "pf": "particle filter",
+    "t_method": "T method",
+    "mt_method": "M/T method",
+    "least_squares": "least squares",
+    "kalman": "Kalman filter",
+}
+"""Registered method and estimator names as a reader should see them in a table or legend."""
+
+
+def method_name(key: str) -> str:
+    """The reader's name of a registered method (:data:`METHOD_NAMES`), else ``key``."""
+    return METHOD_NAMES.get(key, key)
 
 
 def significant(value, digits: int = 3) -> str:
