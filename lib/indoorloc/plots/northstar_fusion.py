@@ -7,6 +7,7 @@ import numpy as np
 import pandas as pd
 
 from ..evaluation import associate
+from .tables import method_name
 
 __all__ = ["crossing_two_metres", "error_by_distance", "table3_one_run"]
 
@@ -83,7 +84,8 @@ def crossing_two_metres(log, estimates: dict[str, pd.DataFrame], switch_t_s) -> 
     styles = {"gyrodometry": "-", "northstar": "-", "method1": "--", "method2": "-"}
     for name, ls in styles.items():
         a = associate(log.ground_truth, estimates[name])
-        ax.plot(a.distance_m, 100 * np.maximum(a.position_error_m, 1e-3), ls, lw=1, label=name)
+        error_cm = 100 * np.maximum(a.position_error_m, 1e-3)
+        ax.plot(a.distance_m, error_cm, ls, lw=1, label=method_name(name))
     gt = log.ground_truth
     travelled = np.concatenate([[0.0], np.cumsum(np.hypot(np.diff(gt.x), np.diff(gt.y)))])
     for k, t in enumerate(switch_t_s):
@@ -118,12 +120,12 @@ def table3_one_run(scores: dict, thesis: dict, methods) -> pd.DataFrame:
             lo, hi = thesis[exp][m]
             rows.append(
                 {
-                    "experiment": exp.replace("experiment", ""),
-                    "method": m,
+                    "experiment": exp.replace("experiment", "experiment "),
+                    "method": method_name(m),
                     "thesis, range (%)": f"{lo:g}–{hi:g}",
                     "ours, at the end of the run (%)": f"{s['end_pct']:.3g}",
                     "ours, every stop: range (%)": (
-                        f"{s['stops_pct']['min']:.2g}–{s['stops_pct']['max']:.3g}"
+                        f"{s['stops_pct']['min']:.2g}–{s['stops_pct']['max']:.2g}"
                     ),
                     "ATE (cm)": f"{100 * s['ate_rmse_m']:.3g}",
                 }
