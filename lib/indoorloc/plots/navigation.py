@@ -8,6 +8,8 @@ import matplotlib.pyplot as plt
 import numpy as np
 import pandas as pd
 
+from .tables import method_name
+
 __all__ = [
     "arrival_errors",
     "controller_angles",
@@ -111,7 +113,7 @@ def mission_table(scores: dict, thesis: dict) -> pd.DataFrame:
     rows = {}
     for (method, engine), s in scores.items():
         lo, hi = thesis.get(method, (math.nan, math.nan))
-        rows[f"{method}, {engine}"] = {
+        rows[f"{method_name(method)}, {engine}"] = {
             "stops": s["stops"],
             "finished": "yes" if s["finished"] else "no",
             "largest estimate error (cm)": f"{100 * s['estimate_error_m']['max']:.3g}",
@@ -128,7 +130,7 @@ def arrival_errors(trials: dict) -> pd.DataFrame:
     """Estimate error at every other stop, by the stop's distance from the origin."""
     table = pd.DataFrame(
         {
-            f"{method}, {engine} (cm)": 100 * run.arrival_errors_m()
+            f"{method_name(method)}, {engine} (cm)": 100 * run.arrival_errors_m()
             for (method, engine), (_, run) in trials.items()
         }
     )
