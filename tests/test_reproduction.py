@@ -26,9 +26,9 @@ def _by_what(rows, case):
 
 def test_a_value_inside_the_thesis_range_is_reproduced_unless_it_was_fitted():
     rows = _by_what(rep.table3_rows(_table()), "experiment 1")
-    assert rows["method2"]["verdict"] == "reproduced"
-    assert rows["gyrodometry"]["verdict"] == "fitted"
-    assert "tyre" in rows["gyrodometry"]["why"]
+    assert rows["method 2"]["verdict"] == "reproduced"
+    assert rows["gyrodometry (thesis's filter)"]["verdict"] == "fitted"
+    assert "tyre" in rows["gyrodometry (thesis's filter)"]["why"]
 
 
 def test_an_interval_apart_from_the_thesis_disagrees_and_says_why():
@@ -36,7 +36,7 @@ def test_an_interval_apart_from_the_thesis_disagrees_and_says_why():
     exp2 = _by_what(rows, "experiment 2")
     assert {r["verdict"] for r in exp2.values()} == {"disagrees"}
     assert all(r["why"] for r in exp2.values())
-    far = _by_what(rows, "experiment 1")["northstar at 3m"]
+    far = _by_what(rows, "experiment 1")["Northstar at 3 m"]
     assert far["verdict"] == "disagrees" and "far field" in far["why"]
 
 
@@ -44,9 +44,9 @@ def test_an_interval_that_touches_the_range_counts_as_reproduced():
     table = _table()
     hi = THESIS_TABLE3_PCT["experiment2"]["method2"][1]
     table["experiment2"]["method2"] = _cell(hi + 0.5, hi - 0.01, hi + 1.0)
-    assert _by_what(rep.table3_rows(table), "experiment 2")["method2"]["verdict"] == "reproduced"
+    assert _by_what(rep.table3_rows(table), "experiment 2")["method 2"]["verdict"] == "reproduced"
     table["experiment2"]["method2"] = _cell(hi + 0.5, hi + 0.01, hi + 1.0)
-    assert _by_what(rep.table3_rows(table), "experiment 2")["method2"]["verdict"] == "disagrees"
+    assert _by_what(rep.table3_rows(table), "experiment 2")["method 2"]["verdict"] == "disagrees"
 
 
 def test_the_thesis_ranking_claims_are_checked_on_the_means():

@@ -39,7 +39,7 @@ VERDICTS = ("reproduced", "disagrees", "fitted", "built")
 
 FITTED = {
     ("Table 3", "experiment 1", "gyrodometry"): (
-        "the lab robot's tyre scale (DISTANCE_SCALE_ERROR) is this band's centre"
+        "the lab robot's tyre scale was set to this band's centre"
     ),
     ("Table 2", "low", "classical"): "the rig's sampling jitter was chosen to land this row",
     ("Table 2", "high", "classical"): "the rig's sampling jitter was chosen to land this row",
@@ -79,6 +79,7 @@ def _row(item, case, what, thesis, ours, verdict, why="") -> dict:
 
 def table3_rows(table: dict) -> list[dict]:
     """Table 3's cells, each with our mean and 95 % interval over seeds (thesis reading)."""
+    from ..plots.tables import method_name
     from .fusion_thesis import THESIS_TABLE3_PCT
 
     cells = {
@@ -111,7 +112,7 @@ def table3_rows(table: dict) -> list[dict]:
                 _row(
                     "Table 3",
                     label,
-                    ours_key.replace("_", " "),
+                    method_name(ours_key),
                     f"{_fmt_range(lo_t, hi_t)} %",
                     f"{e['mean']:.3g} % [{lo:.3g}, {hi:.3g}]",
                     verdict,
@@ -135,7 +136,7 @@ def table3_claims(table: dict) -> list[dict]:
                 "Table 3, ranking",
                 f"experiment {exp[-1]}",
                 claim,
-                "holds",
+                "claimed",
                 "holds" if ok else "does not hold",
                 "reproduced" if ok else "disagrees",
                 "" if ok else _DISAGREE_REASONS.get(f"experiment {exp[-1]}", ""),
