@@ -7,6 +7,7 @@ import numpy as np
 import pandas as pd
 
 from ..experiments import table3 as t3
+from .tables import method_name
 
 __all__ = ["checks_table", "displacement_grid", "error_by_mark", "floors_table", "ranking_from"]
 
@@ -33,7 +34,7 @@ def displacement_grid(first_trial_per_line: dict) -> plt.Figure:
             for m in methods:
                 d = t3.displacement(first_trial_per_line[line], m)
                 ax.errorbar(d["true_m"], d["measured_m"], yerr=d["std_m"], fmt=".-", ms=3,
-                            lw=0.8, capsize=1.5, label=m)  # fmt: skip
+                            lw=0.8, capsize=1.5, label=method_name(m))  # fmt: skip
             ax.set_title(f"{title}: {what}", fontsize=10)
             ax.set(ylabel=f"measured {what} (m)")
             ax.legend(fontsize=7)
@@ -49,7 +50,7 @@ def error_by_mark(trials, methods, within_m: float) -> plt.Figure:
     fig, ax = plt.subplots(figsize=(7, 4))
     for m in methods:
         marks = t3.error_by_mark(trials, m)
-        ax.plot(marks["from_origin_m"], 100 * marks["error_m"], ".", ms=4, label=m)
+        ax.plot(marks["from_origin_m"], 100 * marks["error_m"], ".", ms=4, label=method_name(m))
     ax.axvline(within_m, color="0.5", ls="--", lw=1)
     ax.set(xlabel="distance from the origin (m)", ylabel="position error (cm)", yscale="log")
     ax.legend(fontsize=8)
@@ -64,7 +65,7 @@ def ranking_from(results, configs, first_stops_m) -> plt.Figure:
     for ax, e in zip(axes, ("experiment1", "experiment2"), strict=True):
         r = t3.ranking_from(results, configs, e, first_stops_m)
         for m in t3.TABLE3_METHODS:
-            ax.plot(r.index, r[m], ".-", label=m)
+            ax.plot(r.index, r[m], ".-", label=method_name(m))
         ax.set(xlabel="first counted stop (m travelled)")
         ax.set_title(f"experiment {e[-1]}", fontsize=10)
         ax.grid(alpha=0.3)
@@ -109,5 +110,6 @@ def floors_table(floors: pd.DataFrame) -> pd.DataFrame:
     out.columns = pd.MultiIndex.from_tuples(
         [(f"{names[r]} (%)", engine) for r, engine in floors.columns]
     )
+    out.index = out.index.map(method_name)
     out.index.name = "method"
     return out
