@@ -26,9 +26,9 @@ def _by_what(rows, case):
 
 def test_a_value_inside_the_thesis_range_is_reproduced_unless_it_was_fitted():
     rows = _by_what(rep.table3_rows(_table()), "experiment 1")
-    assert rows["method2"]["verdict"] == "reproduced"
-    assert rows["gyrodometry"]["verdict"] == "fitted"
-    assert "tyre" in rows["gyrodometry"]["why"]
+    assert rows["method 2"]["verdict"] == "reproduced"
+    assert rows["gyrodometry (thesis's filter)"]["verdict"] == "fitted"
+    assert "tyre" in rows["gyrodometry (thesis's filter)"]["why"]
 
 
 def test_an_interval_apart_from_the_thesis_disagrees_and_says_why():
@@ -36,7 +36,7 @@ def test_an_interval_apart_from_the_thesis_disagrees_and_says_why():
     exp2 = _by_what(rows, "experiment 2")
     assert {r["verdict"] for r in exp2.values()} == {"disagrees"}
     assert all(r["why"] for r in exp2.values())
-    far = _by_what(rows, "experiment 1")["northstar at 3m"]
+    far = _by_what(rows, "experiment 1")["Northstar at 3 m"]
     assert far["verdict"] == "disagrees" and "far field" in far["why"]
 
 
@@ -44,9 +44,9 @@ def test_an_interval_that_touches_the_range_counts_as_reproduced():
     table = _table()
     hi = THESIS_TABLE3_PCT["experiment2"]["method2"][1]
     table["experiment2"]["method2"] = _cell(hi + 0.5, hi - 0.01, hi + 1.0)
-    assert _by_what(rep.table3_rows(table), "experiment 2")["method2"]["verdict"] == "reproduced"
+    assert _by_what(rep.table3_rows(table), "experiment 2")["method 2"]["verdict"] == "reproduced"
     table["experiment2"]["method2"] = _cell(hi + 0.5, hi + 0.01, hi + 1.0)
-    assert _by_what(rep.table3_rows(table), "experiment 2")["method2"]["verdict"] == "disagrees"
+    assert _by_what(rep.table3_rows(table), "experiment 2")["method 2"]["verdict"] == "disagrees"
 
 
 def test_the_thesis_ranking_claims_are_checked_on_the_means():
@@ -68,3 +68,16 @@ def test_table2_classical_rows_are_marked_fitted():
     verdicts = {(r["case"], r["what"]): r["verdict"] for r in rows}
     assert verdicts[("low speed", "classical")] == "fitted"
     assert verdicts[("high speed", "linear")] == "reproduced"
+
+
+def test_northstar_rows_quote_the_sensors_chapter_comparison_and_are_all_fitted():
+    comparison = [
+        {"key": "mean position within 2 m", "quantity": "mean position within 2 m",
+         "unit": "cm", "model": 6.01, "thesis": 6.0},
+        {"key": "sign-flip rate at 1.5 m", "quantity": "sign-flip rate at 1.5 m",
+         "unit": "%", "model": 1.77, "thesis": None},
+    ]  # fmt: skip
+    rows = rep.northstar_rows(comparison)
+    assert [r["ours"] for r in rows] == ["6.01 cm", "1.77 %"]
+    assert {r["verdict"] for r in rows} == {"fitted"}
+    assert all(r["why"] for r in rows)
