@@ -16,6 +16,7 @@ from indoorloc.experiments import consistent_filter as cf
 from indoorloc.fusion import localize, make, method_names
 from indoorloc.fusion.ekf import SCALE_EKF_PARAMS, EKFParams, process_noise, unicycle_step
 from indoorloc.fusion.factor_graph import GraphParams, _Motion, dead_reckoning
+from indoorloc.logs import Log
 from indoorloc.report import analyse
 
 MATCHED = replace(cf.STOPS, duration_s=40.0, landmark_period_s=0.2)
@@ -99,6 +100,25 @@ def test_isam2_is_online_and_ends_where_the_batch_ends(matched):
     assert math.hypot(a.x - b.x, a.y - b.y) < 0.01
 
 
+def test_smoother_finds_a_range_offset_and_a_mount_yaw():
+    """A camera that reads every range 5 cm short and sits turned by 1 deg, on a log that
+    says it does not know its mount: the graph solves both with the poses, and its track
+    is as good as on the true readings."""
+    log = cf.matched_log(np.random.default_rng(5), MATCHED)
+    obs = log.streams["landmark_obs"].copy()
+    obs["range"] -= 0.05
+    obs["bearing"] -= math.radians(1.0)
+    meta = {**log.meta, "source": {**log.meta.get("source", {}), "landmark_mount_stated": False}}
+    biased = Log(meta, {**log.streams, "landmark_obs": obs})
+    f = make("smoother", biased)
+    est = localize(biased, f)
+    yaw, offset = f.sensor_estimate[2:]
+    assert abs(offset + 0.05) < 0.01
+    assert abs(yaw - math.radians(1.0)) < math.radians(0.2)
+    clean = evaluate(log.ground_truth, localize(log, "smoother"))["ate_rmse_m"]
+    assert evaluate(log.ground_truth, est)["ate_rmse_m"] < 1.1 * clean
+
+
 def _log(name):
     if not datasets.available(name):
         pytest.skip(f"{name} not available (set INDOORLOC_DATA_DIR)")
@@ -120,12 +140,12 @@ def test_mrclam_batch_is_consistent(mrclam):
     assert 1.5 <= s["nees_mean"] <= 6.0
 
 
-@pytest.mark.xfail(strict=True, reason="target missed: measured ATE 0.056 m (target 0.045)")
+@pytest.mark.xfail(strict=True, reason="target missed: measured ATE 0.050 m (target 0.045)")
 def test_mrclam_batch_meets_the_target(mrclam):
     assert mrclam.scores.astype(float).loc["smoother", "ate_rmse_m"] <= 0.045
 
 
-@pytest.mark.xfail(strict=True, reason="target missed: measured ATE 0.076 m (target 0.07)")
+@pytest.mark.xfail(strict=True, reason="target missed: measured ATE 0.077 m (target 0.07)")
 def test_enmt482_batch_meets_the_target():
     r = analyse(_log("enmt482"), ["smoother"], (), options={"smoother": REAL})
     assert r.scores.astype(float).loc["smoother", "ate_rmse_m"] <= 0.07

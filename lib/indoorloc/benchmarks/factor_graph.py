@@ -2,8 +2,10 @@
 
 The log is a matched log (the EKF's own noise model) with beacon fixes and landmark
 sightings, long enough for a graph of about 70k factors (``quick``: a tenth). Reported:
-the number of factors, the seconds to build, solve and marginalise the graph, the EKF's
-seconds over the whole log, and their ratio (the graph's target: 70k factors in 10 s).
+the number of factors, the seconds to build and solve the graph (its calibration rounds
+included; the graph's target: 70k factors in 10 s), the seconds to compute every
+keyframe's marginal covariance and carry the output, the EKF's seconds over the whole
+log, and the ratio of the solve to the EKF.
 """
 
 from __future__ import annotations
@@ -32,6 +34,8 @@ def factor_graph_times(quick: bool = False) -> dict:
     return {
         "smoother_factors": smoother.factors,
         "smoother_solve_s": smoother.solve_s,
+        "smoother_marginals_s": smoother.marginals_s,
+        "smoother_rounds": smoother.rounds,
         "smoother_ekf_s": ekf_s,
         "smoother_solve_over_ekf": smoother.solve_s / ekf_s,
     }

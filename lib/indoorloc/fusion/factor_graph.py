@@ -7,32 +7,42 @@ factors, each a function of a few *variables*, and its maximum is the estimate
 
 variables
     ``X(k)``: the robot's pose (Pose2) at keyframe k; ``L(j)``: landmark j's position;
-    ``C``: the calibration unknowns (gyro bias rad/s, odometry speed scale, odometry
-    turn scale), one vector for the log (thesis Eq. 9: the bias is constant).
+    ``M``: the landmark sensor's mount (x m, y m, yaw rad), where the log says it does
+    not know it (``[source] landmark_mount_stated = false``).
 factors
-    * *odometry* between consecutive keyframes: the wheels' travel and the gyro's turn
-      integrated along the mid-point arc (thesis Eq. 3-7) from the filter's own inputs,
-      with the filter's along-track, cross-track ("lateral slack") and heading noise
-      summed over the steps; the relative pose is a function of ``C``, so the bias and
-      scales are solved with the poses;
-    * *standstill*: while the wheels report no motion the gyro reads its bias (the
-      filter's zero-rate update), pooled per stop into one factor on ``C``;
-    * *landmark sighting*: range and bearing from the sensor, through its mount, to a
-      landmark of ``landmarks.csv`` (whose stated position std is the landmark's prior);
-    * *beacon fix*: the sensor's pose in the room, through its mount, as a prior on the
-      pose (Northstar's heading-sign flips resolved as the filter does);
+    * *odometry* (BetweenFactorPose2) between consecutive keyframes: the wheels' travel
+      and the gyro's turn integrated along the mid-point arc (thesis Eq. 3-7) from the
+      filter's own inputs, with the filter's along-track, cross-track ("lateral slack")
+      and heading noise propagated over the steps;
+    * *landmark sighting* (BearingRangeFactor2D): range and bearing from the sensor,
+      through its mount, to a landmark of ``landmarks.csv`` (whose stated position std
+      is the landmark's prior);
+    * *beacon fix* (PriorFactorPose2): the sensor's pose in the room, through its mount,
+      as a prior on the pose (Northstar's heading-sign flips resolved as the filter does);
     * robust (Huber) kernels on every absolute reading: one wild reading costs linearly,
       not quadratically.
 
-Poses are *keyframes*, one every :attr:`GraphParams.keyframe_travel_m` of travel or
-:attr:`GraphParams.keyframe_turn_rad` of turn, so that a 50 Hz log does not put fifty
-variables a second into the graph; a reading between keyframes is attached to the last
-one through the dead-reckoned motion since, and the output is carried from each keyframe
-to every instant the filter reports the same way, covariance included.
+Every factor is GTSAM's own except two, whose physics no native factor expresses: a
+sighting through an unknown mount (a function of pose, landmark *and* mount), and a
+beacon fix whose heading is ambiguous (the sensor's position through the lever arm of
+its mount, heading free).
 
-``smoother`` solves the graph in batch, from the EKF's estimate, by Gauss-Newton with a
-step-halving line search (GTSAM's own optimiser loop is thirty times slower per
-iteration with Python factors; the linearisation and the sparse solve are GTSAM's), and
+The calibration unknowns of the motion, ``C`` = (gyro bias rad/s, odometry speed scale,
+odometry turn scale), one vector for the log (thesis Eq. 9: the bias is constant), are
+solved with the poses by alternation: the graph is solved at the current ``C``; ``C``
+then minimises the same odometry terms (and its prior, and the standstill gyro samples:
+the filter's zero-rate update) given the poses, in closed form (the odometry is linear in
+``C`` to first order); the odometry factors are rebuilt at the new ``C`` and the graph
+solved again from where it was. Each round lowers the same cost, and with the odometry
+factors GTSAM's own, a graph of tens of thousands of factors solves in seconds (a Python
+factor on every odometry step, depending on ``C``, was thirty times slower).
+
+Poses are *keyframes*: one at every reading (so a reading needs no dead-reckoned offset)
+and one every :attr:`GraphParams.keyframe_travel_m` of travel or
+:attr:`GraphParams.keyframe_turn_rad` of turn between them; the output is carried from
+the keyframes either side of every instant the filter reports, covariance included.
+
+``smoother`` solves the graph in batch by Levenberg-Marquardt from the EKF's estimate and
 reports each pose with its marginal covariance, so its NEES means what a filter's does.
 ``isam2`` adds the same factors as the robot drives and updates the estimate with
 iSAM2 (Kaess et al. 2012): an online method, its estimate at t from the past only.
@@ -49,14 +59,16 @@ from dataclasses import dataclass, field
 import numpy as np
 import pandas as pd
 
+from ..logs.sensors import sensor_mount
 from .base import COV_COLUMNS, Estimator, method_class, register_method
-from .ekf import EKFParams, process_noise, sensor_mount, unicycle_step
+from .ekf import EKFParams, process_noise, unicycle_step
+from .noise import beacon_variances, landmark_variances, resolve
 
 __all__ = ["BatchSmoother", "GraphParams", "ISAM2Smoother", "sensor_model"]
 
 _CAL_STEP = (1e-4, 1e-4, 1e-4)
-"""Finite-difference steps of (bias rad/s, speed scale, turn scale) for the odometry
-factor's Jacobian in ``C``."""
+"""Finite-difference steps of (bias rad/s, speed scale, turn scale) for the odometry's
+Jacobian in ``C``."""
 
 
 _GTSAM = []
@@ -79,10 +91,6 @@ def _L(j):
     return _gtsam().symbol("l", j)
 
 
-def _c_key():
-    return _gtsam().symbol("c", 0)
-
-
 @dataclass(frozen=True)
 class GraphParams:
     """Every tunable of the factor graph, with units and the reason for its default."""
@@ -93,8 +101,9 @@ class GraphParams:
     keyframe_turn_rad: float = math.radians(3.0)
     """... or after this much turn: a tenth of a typical heading std between fixes."""
     one_reading_per_keyframe: bool = True
-    """Keep one reading of each landmark or marker per keyframe. A sensor that repeats
-    one error while the robot stands or creeps (a fiducial seen from one viewpoint,
+    """Keep one reading of each landmark or marker per travel keyframe (the spans of
+    :attr:`keyframe_travel_m` and :attr:`keyframe_turn_rad`). A sensor that repeats one
+    error while the robot stands or creeps (a fiducial seen from one viewpoint,
     Northstar's averaged and ceiling-biased fix) gives one reading's worth of news per
     viewpoint, not one per frame; a graph that took them all as independent would be
     sure of that one error."""
@@ -108,12 +117,25 @@ class GraphParams:
     command_scale_std: float = 0.1
     """... for odometry that holds velocity commands (``[source] odometry_is_commands``):
     10 %, since commands overstate the motion by about that much (Leung et al. 2011)."""
+    mount_yaw_std_rad: float = math.radians(3.0)
+    """Prior std of the yaw of a mount the log does not state, around the one it assumes:
+    a camera mounted by eye points within a few degrees of ahead."""
+    range_offset_std_m: float = 0.05
+    """Prior std of the landmark sensor's range offset around 0, solved from every log with
+    sightings: a camera that ranges to a cylinder's face reads its radius short (MRCLAM's
+    barcoded tubes, about 5 cm); a laser's offset is its calibration residual."""
     motion_floor_std: tuple[float, float] = (1e-4, 1e-4)
     """Smallest std (m, rad) of an odometry factor: a stop's zero motion is exact in
     the filter's model; the floor keeps the graph well conditioned."""
     max_iterations: int = 30
+    """Levenberg-Marquardt iterations per solve, at most."""
     relative_tolerance: float = 1e-6
     """Stop when an iteration lowers the graph's error by less than this fraction."""
+    calibration_rounds: int = 8
+    """Solves of the graph at most, the calibration ``C`` and the landmark sensor's
+    re-solved between them."""
+    calibration_tolerance: tuple[float, float] = (math.radians(0.001), 1e-4)
+    """Stop the rounds once the bias (rad/s) and both scales change by less than this."""
     front_end: str = "ekf"
     """The filter that supplies the motion inputs, the initial estimate and the
     heading-flip decisions."""
@@ -123,30 +145,22 @@ class GraphParams:
 
 
 def sensor_model(meta: dict, stream: str, params: EKFParams) -> dict:
-    """Mount and noise of the sensor behind ``stream``: the ONE place the graph reads them.
+    """Mount and noise settings of the sensor behind ``stream``: the resolvers every
+    estimator uses, :func:`~indoorloc.logs.sensors.sensor_mount` and
+    :func:`~indoorloc.fusion.noise.resolve` (the log's stated noise over ``params``).
 
-    The mount from ``[sensors.<name>.mount]``; the noise from ``[sensors.<name>.noise]``
-    (keys of the one-estimator schema: beacon ``xy_std_m``, ``theta_std_rad``;
-    landmark_obs ``range_std_m``, ``range_rel_std``, ``bearing_std_rad``), else the
-    filter's :class:`EKFParams`. A beacon's per-row ``var_*`` columns win over both.
+    Returns ``{"mount": (x_m, y_m, theta_rad), "params": EKFParams, "mount_stated":
+    bool}``; the variances of each reading then come from
+    :func:`~indoorloc.fusion.noise.beacon_variances` and
+    :func:`~indoorloc.fusion.noise.landmark_variances`, as in the filters.
     """
-    sensors = (meta or {}).get("sensors", {})
-    noise: dict = {}
-    for name, s in sensors.items():
-        if isinstance(s, dict) and s.get("stream", name) == stream and "noise" in s:
-            noise = dict(s["noise"])
-            break
-    f = params.fix_var_factor
-    out = {"mount": sensor_mount(meta, stream)}
-    if stream == "beacon":
-        out["xy_std_m"] = noise.get("xy_std_m")
-        out["theta_std_rad"] = noise.get("theta_std_rad")
-    else:
-        out["range_std_m"] = noise.get("range_std_m", params.landmark_range_std_m)
-        out["range_rel_std"] = noise.get("range_rel_std", params.landmark_range_rel)
-        out["bearing_std_rad"] = noise.get("bearing_std_rad", params.landmark_bearing_std_rad)
-    out["var_factor"] = f
-    return out
+    src = (meta or {}).get("source") or {}
+    flag = "beacon_mount_stated" if stream == "beacon" else "landmark_mount_stated"
+    return {
+        "mount": sensor_mount(meta, stream),
+        "params": resolve(meta, params),
+        "mount_stated": bool(src.get(flag, True)),
+    }
 
 
 # --- the filter's inputs, recorded -------------------------------------------------------
@@ -301,9 +315,11 @@ def _rot3(theta) -> np.ndarray:
     return R
 
 
-def keyframes(s: dict, p: GraphParams) -> np.ndarray:
+def keyframes(s: dict, p: GraphParams, forced=()) -> np.ndarray:
     """Step indices (poses after that many steps) that become pose variables: the first,
-    and one each time the travel or the turn since the last passes its threshold."""
+    one each time the travel or the turn since the last passes its threshold, and the
+    ``forced`` ones (the steps at which readings were taken). The travel keyframes alone
+    are returned too: they delimit the spans of :attr:`GraphParams.one_reading_per_keyframe`."""
     travel = np.concatenate([[0.0], np.cumsum(np.abs(s["dP"]))])
     turn = np.concatenate([[0.0], np.cumsum(np.abs(s["w"] * s["dt"]))])
     keys, last_d, last_t = [0], 0.0, 0.0
@@ -311,33 +327,11 @@ def keyframes(s: dict, p: GraphParams) -> np.ndarray:
         if travel[i] - last_d >= p.keyframe_travel_m or turn[i] - last_t >= p.keyframe_turn_rad:
             keys.append(i)
             last_d, last_t = travel[i], turn[i]
-    return np.array(keys, dtype=int)
+    spans = np.array(keys, dtype=int)
+    return np.union1d(spans, np.asarray(forced, dtype=int)), spans
 
 
 # --- factors ---------------------------------------------------------------------------------
-def _odometry_error(r0, J, c0):
-    """Error of an odometry factor on (X_i, X_j, C): the measured relative pose, a
-    function of the calibration to first order, against the poses' relative pose."""
-
-    def error(this, values, H):
-        ki, kj, kc = this.keys()
-        xi, xj, c = values.atPose2(ki), values.atPose2(kj), values.atVector(kc)
-        ci, si = math.cos(xi.theta()), math.sin(xi.theta())
-        dx, dy = xj.x() - xi.x(), xj.y() - xi.y()
-        hx, hy = ci * dx + si * dy, -si * dx + ci * dy
-        pred = r0 + J @ (c - c0)
-        dth = xj.theta() - xi.theta() - pred[2]
-        e = np.array([hx - pred[0], hy - pred[1], (dth + math.pi) % (2 * math.pi) - math.pi])
-        if H is not None:
-            cd, sd = math.cos(xj.theta() - xi.theta()), math.sin(xj.theta() - xi.theta())
-            H[0] = np.array([[-1.0, 0.0, hy], [0.0, -1.0, -hx], [0.0, 0.0, -1.0]])
-            H[1] = np.array([[cd, -sd, 0.0], [sd, cd, 0.0], [0.0, 0.0, 1.0]])
-            H[2] = -J
-        return e
-
-    return error
-
-
 def _gaussian(cov):
     return _gtsam().noiseModel.Gaussian.Covariance(np.asarray(cov, dtype=float))
 
@@ -360,39 +354,31 @@ class _GraphBuilder:
         self.std_map = getattr(est, "landmark_std", {})
         self.latency_s = est.beacon_latency_s
         self.cal0 = np.array([est.calibration["gyro_bias_rad_s"], 1.0, 1.0])
+        commands = (self.meta.get("source") or {}).get("odometry_is_commands")
+        k_sd = params.command_scale_std if commands else params.scale_std
+        self.cal_prior_std = np.array([self.ekf_params.initial_bias_std_rad_s, k_sd, k_sd])
+        self.mount_unknown = not self.landmark["mount_stated"]
+        self.sensor = np.array([*self.landmark["mount"], 0.0], dtype=float)
+        """The landmark sensor's mount (x m, y m, yaw rad) and range offset (m, read less
+        true): the stated mount, or the graph's estimate of it, and the estimated offset."""
         self.landmarks_added: set[int] = set()
 
     def priors(self, pose0) -> list:
-        g, ep, p = _gtsam(), self.ekf_params, self.p
+        g, ep = _gtsam(), self.ekf_params
         sd = [ep.initial_xy_std_m, ep.initial_xy_std_m, ep.initial_theta_std_rad]
-        commands = (self.meta.get("source") or {}).get("odometry_is_commands")
-        k_sd = p.command_scale_std if commands else p.scale_std
-        c_sd = [ep.initial_bias_std_rad_s, k_sd, k_sd]
-        return [
-            g.PriorFactorPose2(_X(0), g.Pose2(*pose0), _gaussian(np.diag(np.square(sd)))),
-            g.PriorFactorVector(_c_key(), self.cal0, _gaussian(np.diag(np.square(c_sd)))),
-        ]
+        return [g.PriorFactorPose2(_X(0), g.Pose2(*pose0), _gaussian(np.diag(np.square(sd))))]
 
-    def odometry(self, ki, kj, r0, J, cov, c0) -> object:
+    def odometry(self, ki, kj, rel, cov) -> object:
+        """The motion from keyframe ki to kj, measured ``rel`` (x, y, theta in ki's
+        frame) with covariance ``cov``: GTSAM's between-factor."""
         g = _gtsam()
         fl = np.square([*self.p.motion_floor_std[:1]] * 2 + [self.p.motion_floor_std[1]])
-        model = _gaussian(cov + np.diag(fl))
-        return g.CustomFactor(model, [_X(ki), _X(kj), _c_key()], _odometry_error(r0, J, c0))
-
-    def standstill(self, samples) -> object:
-        """One factor on the bias from a run of standstill gyro samples: their mean, with
-        the std of one sample over the square root of their number (the zero-rate
-        update's measurement, pooled)."""
-        g = _gtsam()
-        w = np.array([s[1] for s in samples])
-        sd = self.ekf_params.gyro_sample_std_rad_s / math.sqrt(len(w))
-        return g.CustomFactor(
-            g.noiseModel.Isotropic.Sigma(1, sd), [_c_key()], _bias_error(float(w.mean()))
-        )
+        return g.BetweenFactorPose2(_X(ki), _X(kj), g.Pose2(*rel), _gaussian(cov + np.diag(fl)))
 
     def reading(self, key: int, offset, reading) -> list:
         """Factors of one reading seen from pose ``key`` through ``offset`` (the dead-
-        reckoned motion from the keyframe to the reading, as a Pose2)."""
+        reckoned motion from the keyframe to the reading, as a Pose2; the identity when
+        the reading has a keyframe of its own)."""
         _, stream, d, ekf_pose, ekf_th_var = reading
         if stream == "landmark_obs":
             return self._landmark(key, offset, d)
@@ -403,14 +389,14 @@ class _GraphBuilder:
         j = int(d["landmark_id"])
         if j not in self.landmarks_map:
             return []
-        T = offset.compose(g.Pose2(*lm["mount"]))
         r, b = float(d["range"]), float(d["bearing"])
+        vr, vb = landmark_variances(lm["params"], r, lm["params"].fix_var_factor)
+        T = offset.compose(g.Pose2(*self.sensor[:3]))
+        r = r - self.sensor[3]
         pb = T.transformFrom(np.array([r * math.cos(b), r * math.sin(b)]))
         rb = math.hypot(pb[0], pb[1])
         if rb < 1e-3:
             return []
-        sr = max(lm["range_std_m"], lm["range_rel_std"] * r)
-        Rs = lm["var_factor"] * np.diag([sr * sr, lm["bearing_std_rad"] ** 2])
         # (range, bearing) in the sensor -> point in the base -> (bearing, range) from the base
         dps = np.array([[math.cos(b), -r * math.sin(b)], [math.sin(b), r * math.cos(b)]])
         ct, st = math.cos(T.theta()), math.sin(T.theta())
@@ -420,7 +406,7 @@ class _GraphBuilder:
         out = [
             g.BearingRangeFactor2D(
                 _X(key), _L(j), g.Rot2(math.atan2(pb[1], pb[0])), rb,
-                _robust(Jm @ Rs @ Jm.T, self.p.huber_k),
+                _robust(Jm @ np.diag([vr, vb]) @ Jm.T, self.p.huber_k),
             )
         ]  # fmt: skip
         if j not in self.landmarks_added:
@@ -431,62 +417,47 @@ class _GraphBuilder:
         return out
 
     def _beacon(self, key, offset, d, ekf_pose, ekf_th_var) -> list:
-        g, bn, ep = _gtsam(), self.beacon, self.ekf_params
+        g, bn = _gtsam(), self.beacon
+        bp = bn["params"]
         M = g.Pose2(*bn["mount"])
         T = offset.compose(M)
         zx, zy = float(d["x"]), float(d["y"])
         predicted = _pose(g, ekf_pose).compose(M)  # the sensor where the filter has it
-        if "var_x" in d:
-            vx, vy, vth = float(d["var_x"]), float(d["var_y"]), float(d["var_theta"])
-        else:
-            # at the predicted point, as the filter does: at the measured one, fixes that
-            # err towards the projector would count more and pull the track in
-            sxy, sth = ep.beacon.std(predicted.x(), predicted.y())
-            sxy = bn["xy_std_m"] if bn["xy_std_m"] is not None else sxy
-            sth = bn["theta_std_rad"] if bn["theta_std_rad"] is not None else sth
-            vx = vy = sxy * sxy
-            vth = sth * sth
-        z_th, ambiguous = _resolve_heading(
-            float(d["theta"]), predicted.theta(), ekf_th_var, vth, ep
+        # at the predicted point, as the filter does: at the measured one, fixes that
+        # err towards the projector would count more and pull the track in
+        vx, vy, vth = beacon_variances(
+            bp.beacon, predicted.x(), predicted.y(), d, bp.fix_var_factor
         )
-        R = np.diag([vx, vy, vth]) * bn["var_factor"]
-        if ambiguous or not ep.use_beacon_heading:
-            return [g.CustomFactor(_robust(R[:2, :2], self.p.huber_k), [_X(key)],
-                                   _fix_error(T, zx, zy, None))]  # fmt: skip
-        return [g.CustomFactor(_robust(R, self.p.huber_k), [_X(key)], _fix_error(T, zx, zy, z_th))]
+        z_th, ambiguous = _resolve_heading(
+            float(d["theta"]), predicted.theta(), ekf_th_var, vth, bp
+        )
+        if ambiguous or not bp.use_beacon_heading:
+            # the sensor's position through the lever arm, heading free: no native factor
+            noise = _robust(np.diag([vx, vy]), self.p.huber_k)
+            return [g.CustomFactor(noise, [_X(key)], _fix_error(T, zx, zy))]
+        # the pose the fix implies, X = Z T^-1, and its covariance in X's own frame (the
+        # frame of the prior's error): the room-frame variances moved through the lever
+        Z = g.Pose2(zx, zy, z_th)
+        Xz = Z.compose(T.inverse())
+        ux, uy = Xz.x() - zx, Xz.y() - zy
+        A = np.array([[1.0, 0.0, -uy], [0.0, 1.0, ux], [0.0, 0.0, 1.0]])
+        R = _rot3(-Xz.theta())[0]
+        cov = R @ A @ np.diag([vx, vy, vth]) @ A.T @ R.T
+        return [g.PriorFactorPose2(_X(key), Xz, _robust(cov, self.p.huber_k))]
 
 
-def _fix_error(T, zx: float, zy: float, z_th: float | None):
-    """Error of a beacon fix on pose X: the sensor's room position (and heading, unless
-    None) at X composed with ``T`` (mount and motion since the keyframe), against the fix.
-
-    In the room frame, where the fix's variances are stated; a Pose2 prior's error would
-    be Logmap(z^-1 x), whose position part a large heading error turns and stretches.
-    """
-    tx, ty, tth = T.x(), T.y(), T.theta()
+def _fix_error(T, zx: float, zy: float):
+    """Error of a position-only beacon fix on pose X: the sensor's room position at X
+    composed with ``T`` (mount and motion since the keyframe), against the fix."""
+    tx, ty = T.x(), T.y()
 
     def error(this, values, H):
         x = values.atPose2(this.keys()[0])
         c, s = math.cos(x.theta()), math.sin(x.theta())
         ox, oy = c * tx - s * ty, s * tx + c * ty  # the lever arm in the room frame
-        e = [x.x() + ox - zx, x.y() + oy - zy]
-        J = [[c, -s, -oy], [s, c, ox]]
-        if z_th is not None:
-            e.append(math.remainder(x.theta() + tth - z_th, 2 * math.pi))
-            J.append([0.0, 0.0, 1.0])
         if H is not None:
-            H[0] = np.array(J)
-        return np.array(e)
-
-    return error
-
-
-def _bias_error(mean_rad_s: float):
-    def error(this, values, H):
-        c = values.atVector(this.keys()[0])
-        if H is not None:
-            H[0] = np.array([[1.0, 0.0, 0.0]])
-        return np.array([c[0] - mean_rad_s])
+            H[0] = np.array([[c, -s, -oy], [s, c, ox]])
+        return np.array([x.x() + ox - zx, x.y() + oy - zy])
 
     return error
 
@@ -514,6 +485,93 @@ def _pose(g, row):
     return g.Pose2(float(row[0]), float(row[1]), float(row[2]))
 
 
+def _poses(values, n: int) -> np.ndarray:
+    """The n keyframe poses of ``values`` as rows (x, y, theta)."""
+    out = np.empty((n, 3))
+    for k in range(n):
+        p = values.atPose2(_X(k))
+        out[k] = p.x(), p.y(), p.theta()
+    return out
+
+
+def calibration_update(motion: _Motion, keys, kposes, cal0, prior_std, still, sample_std):
+    """The calibration C = (bias rad/s, speed scale, turn scale) that minimises, given the
+    keyframe poses, the odometry factors' cost (their relative poses linear in C about
+    ``motion.cal``), C's prior (``cal0``, ``prior_std``) and the standstill gyro runs
+    (each run's mean reads the bias with the std of one sample over sqrt(n)).
+
+    One Gauss-Newton step on C, in closed form; returns C and its covariance (3, 3).
+    """
+    a, b = keys[:-1], keys[1:]
+    r = motion.relative(a, b)
+    J = motion.jacobian(a, b)
+    W = np.linalg.inv(motion.covariance(a, b) + np.diag([1e-8, 1e-8, 1e-8]))
+    pa, pb = kposes[:-1], kposes[1:]
+    c, s = np.cos(pa[:, 2]), np.sin(pa[:, 2])
+    dx, dy = pb[:, 0] - pa[:, 0], pb[:, 1] - pa[:, 1]
+    h = np.column_stack([c * dx + s * dy, -s * dx + c * dy,
+                         np.remainder(pb[:, 2] - pa[:, 2] - r[:, 2] + math.pi, 2 * math.pi)
+                         - math.pi + r[:, 2]])  # fmt: skip
+    e = h - r  # the motion the poses imply, less the one measured at motion.cal
+    JtW = np.einsum("kia,kij->kaj", J, W)
+    A = np.einsum("kaj,kjb->ab", JtW, J) + np.diag(1.0 / np.square(prior_std))
+    y = np.einsum("kaj,kj->a", JtW, e) + (np.asarray(cal0) - motion.cal) / np.square(prior_std)
+    for run in still:
+        w = np.array([sm[1] for sm in run])
+        info = len(w) / sample_std**2
+        A[0, 0] += info
+        y[0] += info * (w.mean() - motion.cal[0])
+    cov = np.linalg.inv(A)
+    return motion.cal + cov @ y, cov
+
+
+def sensor_update(kposes, landmarks, sightings, prior, prior_std, start, huber_k, steps=5):
+    """The landmark sensor's calibration, mount (x m, y m, yaw rad) and range offset (m,
+    read less true), that minimises, given the keyframe poses and the landmarks, the
+    sightings' cost (Huber, as in the graph) and its prior (``prior``, ``prior_std``; a
+    std of 0 holds that unknown at its prior): Gauss-Newton from ``start``, the Huber
+    kernel as iteratively reweighted least squares. ``sightings`` rows are (keyframe,
+    landmark, range m, bearing rad, range variance, bearing variance). Returns the
+    calibration and its covariance (4, 4)."""
+    k = sightings[:, 0].astype(int)
+    L = np.array([landmarks[int(j)] for j in sightings[:, 1]])
+    r, b, vr, vb = sightings[:, 2], sightings[:, 3], sightings[:, 4], sightings[:, 5]
+    X = kposes[k]
+    c, s = np.cos(X[:, 2]), np.sin(X[:, 2])
+    m = np.array(start, dtype=float)
+    held = np.asarray(prior_std) == 0
+    info0 = np.where(held, 1.0, 1.0 / np.square(np.where(held, 1.0, prior_std)))
+    for _ in range(steps):
+        px = X[:, 0] + c * m[0] - s * m[1]
+        py = X[:, 1] + s * m[0] + c * m[1]
+        dx, dy = L[:, 0] - px, L[:, 1] - py
+        q2 = dx * dx + dy * dy
+        q = np.sqrt(q2)
+        eb = np.remainder(np.arctan2(dy, dx) - X[:, 2] - m[2] - b + math.pi, 2 * math.pi) - math.pi
+        er = q - (r - m[3])
+        # d(bearing, range) / d(mount): through the sensor's place, and the yaw directly
+        dbx, dby = dy / q2, -dx / q2  # d bearing / d(px, py)
+        drx, dry = -dx / q, -dy / q
+        one, zero = np.ones_like(q), np.zeros_like(q)
+        Jb = np.column_stack([dbx * c + dby * s, -dbx * s + dby * c, -one, zero])
+        Jr = np.column_stack([drx * c + dry * s, -drx * s + dry * c, zero, one])
+        wb, wr = 1.0 / vb, 1.0 / vr
+        for e, w in ((eb, wb), (er, wr)):  # Huber weights on the whitened residuals
+            a = np.abs(e) * np.sqrt(w)
+            w *= np.where(a > huber_k, huber_k / np.maximum(a, 1e-300), 1.0)
+        A = Jb.T @ (wb[:, None] * Jb) + Jr.T @ (wr[:, None] * Jr) + np.diag(info0)
+        y = -(Jb.T @ (wb * eb) + Jr.T @ (wr * er)) + info0 * (np.asarray(prior) - m)
+        A[held], A[:, held], y[held] = 0.0, 0.0, 0.0
+        A[held, held] = 1.0
+        dm = np.linalg.solve(A, y)
+        m = m + dm
+        if np.abs(dm).max() < 1e-7:
+            break
+    cov = np.linalg.inv(A)
+    cov[held], cov[:, held] = 0.0, 0.0  # held: known exactly
+    return m, cov
+
+
 # --- batch -----------------------------------------------------------------------------------
 @register_method("smoother")
 class BatchSmoother(Estimator):
@@ -539,10 +597,20 @@ class BatchSmoother(Estimator):
         self.recorder = _Recorder(self.front)
         self.calibration_estimate: np.ndarray | None = None
         """(gyro bias rad/s, speed scale, turn scale) solved with the poses."""
+        self.calibration_cov: np.ndarray | None = None
+        """Its covariance given the poses (3, 3)."""
+        self.sensor_estimate: np.ndarray | None = None
+        """The landmark sensor's mount (x m, y m, yaw rad), the graph's estimate where the
+        log does not state it, else the stated one; and its range offset (m)."""
+        self.sensor_cov: np.ndarray | None = None
+        """Its covariance given the poses (4, 4)."""
         self.iterations = 0
+        self.rounds = 0
         self.factors = 0
         self.solve_s = math.nan
-        """Seconds to build, solve and marginalise the graph (the filter's run excluded)."""
+        """Seconds to build and solve the graph (the filter's run excluded)."""
+        self.marginals_s = math.nan
+        """Seconds to compute the keyframes' marginal covariances and carry the output."""
 
     def start(self, t_s, pose0, cov0=None):
         self.front.start(t_s, pose0, cov0)
@@ -574,89 +642,133 @@ class BatchSmoother(Estimator):
             raise ValueError("smoother: the log has no motion step to build a graph on")
         s = _step_arrays(rec.steps)
         builder = _GraphBuilder(self.front, gp)
-        builder.landmarks_map = self.front.landmarks
-        keys = keyframes(s, gp)
         t_pose = np.concatenate([[self._t0], s["t"]])
         ekf_pose = np.vstack([self._pose0, s["ekf"]])
-        cal = builder.cal0.copy()
+        # each reading on the pose of the step it was taken at (a beacon's, its latency before)
+        lat = np.array([builder.latency_s if r[1] == "beacon" else 0.0 for r in rec.readings])
+        t_read = np.array([r[0] for r in rec.readings]) - lat
+        i_read = np.maximum(np.searchsorted(t_pose, t_read + 1e-9, side="right") - 1, 0)
+        keys, spans = keyframes(s, gp, i_read)
+        k_read = np.searchsorted(keys, i_read)
+        kept = self._kept(spans, i_read)
+        readings, sightings = self._readings(builder, k_read, kept)
         values = g.Values()
         for k, i in enumerate(keys):
             values.insert(_X(k), _pose(g, ekf_pose[i]))
-        values.insert(_c_key(), cal)
-        for _ in range(2):  # the odometry model, re-linearised once at the solved calibration
+        for j in builder.landmarks_added:
+            values.insert(_L(j), np.array(self.front.landmarks[j], dtype=float))
+        still = _standstill_runs(rec.still, self.front.params.gyro_timeout_s)
+        cal, tol = builder.cal0.copy(), np.array(gp.calibration_tolerance)
+        sensor0 = builder.sensor.copy()
+        # the mount's yaw where the log does not state it; its x, y as stated: for a sensor
+        # that sees ahead, x trades against the range offset and y against the yaw
+        ssd = np.array([0.0, 0.0, gp.mount_yaw_std_rad if builder.mount_unknown else 0.0,
+                        gp.range_offset_std_m])  # fmt: skip
+        scale = np.concatenate([builder.cal_prior_std, np.where(ssd > 0, ssd, 1.0)])
+        last = None
+        for r in range(max(gp.calibration_rounds, 1)):
+            self.rounds += 1
             motion = _Motion(s, cal, self.front.params)
-            graph = self._graph(builder, motion, s, keys, t_pose, cal)
-            for j in builder.landmarks_added:
-                if not values.exists(_L(j)):
-                    values.insert(_L(j), np.array(self.front.landmarks[j], dtype=float))
+            if r and len(sightings):  # the sightings read through the new calibration
+                readings, sightings = self._readings(builder, k_read, kept)
+            graph = g.NonlinearFactorGraph(readings)
+            rel, cov = motion.relative(keys[:-1], keys[1:]), motion.covariance(keys[:-1], keys[1:])
+            for k in range(len(keys) - 1):
+                graph.add(builder.odometry(k, k + 1, rel[k], cov[k]))
             values = self._optimise(graph, values)
-            cal = values.atVector(_c_key())
+            kposes = _poses(values, len(keys))
+            new, self.calibration_cov = calibration_update(
+                motion, keys, kposes, builder.cal0, builder.cal_prior_std, still,
+                self.front.params.gyro_sample_std_rad_s,
+            )  # fmt: skip
+            z = np.concatenate([cal, builder.sensor])
+            if len(sightings):
+                lms = {j: values.atPoint2(_L(j)) for j in builder.landmarks_added}
+                m, self.sensor_cov = sensor_update(
+                    kposes, lms, sightings, sensor0, ssd, builder.sensor, gp.huber_k
+                )
+                new = np.concatenate([new, m])
+            else:
+                new = np.concatenate([new, builder.sensor])
+            step = new - z
+            if last is not None:
+                # the poses absorb part of each change, so the rounds converge linearly;
+                # Aitken's extrapolation along the step, at the rate the last two show
+                u, v = step / scale, last / scale
+                rate = float(np.clip(u @ v / max(v @ v, 1e-300), 0.0, 0.9))
+                new = new + rate / (1.0 - rate) * step
+                last = None
+            else:
+                last = step
+            cal, builder.sensor = new[:3], new[3:]
+            change = np.abs(step)
+            if change[0] < tol[0] and change[1:].max() < tol[1]:
+                break
         self.calibration_estimate = cal
-        motion = _Motion(s, cal, self.front.params)
+        self.sensor_estimate = builder.sensor
+        self.factors = graph.size()
+        self.solve_s = time.perf_counter() - tic
+        tic = time.perf_counter()
         marg = g.Marginals(graph, values)
-        kposes = np.array([[values.atPose2(_X(k)).x(), values.atPose2(_X(k)).y(),
-                            values.atPose2(_X(k)).theta()] for k in range(len(keys))])  # fmt: skip
         kcov = np.array([marg.marginalCovariance(_X(k)) for k in range(len(keys))])
         pose, P = _carry(motion, keys, kposes, kcov, t_pose, t_out)
-        out = pd.DataFrame(
+        self.marginals_s = time.perf_counter() - tic
+        return pd.DataFrame(
             np.column_stack([t_out, pose, P[:, 0, 0], P[:, 0, 1], P[:, 0, 2],
                              P[:, 1, 1], P[:, 1, 2], P[:, 2, 2]]),
             columns=["t", "x", "y", "theta", *COV_COLUMNS],
         )  # fmt: skip
-        self.solve_s = time.perf_counter() - tic
-        return out
 
-    def _graph(self, builder, motion, s, keys, t_pose, cal):
+    def _kept(self, spans, i_read) -> np.ndarray:
+        """Which readings go into the graph: one of each target per travel keyframe's
+        span (see :attr:`GraphParams.one_reading_per_keyframe`)."""
+        readings = self.recorder.readings
+        if not self.graph_params.one_reading_per_keyframe:
+            return np.ones(len(readings), dtype=bool)
+        span = np.searchsorted(spans, i_read, side="right") - 1
+        seen: set = set()
+        keep = np.zeros(len(readings), dtype=bool)
+        for n, (rd, sp) in enumerate(zip(readings, span, strict=True)):
+            target = (int(sp), rd[1], _target(rd))
+            keep[n] = target not in seen
+            seen.add(target)
+        return keep
+
+    def _readings(self, builder, k_read, kept):
+        """The priors and the kept readings' factors, each reading on its own keyframe;
+        and the sightings (keyframe, landmark, range m, bearing rad, their variances)."""
         g = _gtsam()
-        builder.landmarks_added = set()
         graph = g.NonlinearFactorGraph()
+        builder.landmarks_added = set()
         for f in builder.priors(self._pose0):
             graph.add(f)
-        r, J = motion.relative(keys[:-1], keys[1:]), motion.jacobian(keys[:-1], keys[1:])
-        cov = motion.covariance(keys[:-1], keys[1:])
-        for k in range(len(keys) - 1):
-            graph.add(builder.odometry(k, k + 1, r[k], J[k], cov[k], cal))
-        for run in _standstill_runs(self.recorder.still, self.front.params.gyro_timeout_s):
-            graph.add(builder.standstill(run))
-        readings = self.recorder.readings
-        if readings:
-            lat = np.array([builder.latency_s if r[1] == "beacon" else 0.0 for r in readings])
-            t = np.array([r[0] for r in readings]) - lat
-            i = np.maximum(np.searchsorted(t_pose, t + 1e-9, side="right") - 1, 0)
-            k = np.searchsorted(keys, i, side="right") - 1
-            off = motion.relative(keys[k], i)
-            seen: set = set()
-            for rd, kk, o in zip(readings, k, off, strict=True):
-                target = (int(kk), rd[1], _target(rd))
-                if self.graph_params.one_reading_per_keyframe and target in seen:
-                    continue  # one reading of one target per keyframe (see GraphParams)
-                seen.add(target)
-                for f in builder.reading(int(kk), _pose(g, o), rd):
-                    graph.add(f)
-        self.factors = graph.size()
-        return graph
+        identity = g.Pose2()
+        sightings = []
+        for rd, kk, keep in zip(self.recorder.readings, k_read, kept, strict=True):
+            if not keep:
+                continue
+            factors = builder.reading(int(kk), identity, rd)
+            for f in factors:
+                graph.add(f)
+            if factors and rd[1] == "landmark_obs":
+                d = rd[2]
+                r = float(d["range"])
+                vr, vb = landmark_variances(
+                    builder.landmark["params"], r, builder.landmark["params"].fix_var_factor
+                )
+                sightings.append((kk, int(d["landmark_id"]), r, float(d["bearing"]), vr, vb))
+        return graph, np.array(sightings, dtype=float).reshape(-1, 6)
 
     def _optimise(self, graph, values):
-        """Gauss-Newton with step halving: GTSAM's linearisation and sparse solve."""
-        err = graph.error(values)
-        for _ in range(self.graph_params.max_iterations):
-            self.iterations += 1
-            delta = graph.linearize(values).optimize()
-            step, new = 1.0, None
-            while step > 1e-3:
-                cand = values.retract(delta.scale(step))
-                e = graph.error(cand)
-                if e <= err:
-                    new = cand
-                    break
-                step *= 0.5
-            if new is None:
-                break
-            gain = err - e
-            values, err = new, e
-            if gain <= self.graph_params.relative_tolerance * max(err, 1e-12):
-                break
-        return values
+        """Levenberg-Marquardt (GTSAM's) from ``values``."""
+        g, gp = _gtsam(), self.graph_params
+        lm = g.LevenbergMarquardtParams()
+        lm.setMaxIterations(gp.max_iterations)
+        lm.setRelativeErrorTol(gp.relative_tolerance)
+        opt = g.LevenbergMarquardtOptimizer(graph, values, lm)
+        out = opt.optimize()
+        self.iterations += opt.iterations()
+        return out
 
 
 def _landmark_std(landmarks) -> dict[int, tuple[float, float]]:
@@ -680,24 +792,47 @@ def _standstill_runs(still, gap_s: float) -> list[list]:
 
 
 def _carry(motion: _Motion, keys, kposes, kcov, t_pose, t_out) -> tuple[np.ndarray, np.ndarray]:
-    """Each output instant's pose (n, 3) and covariance (n, 3, 3, room frame), carried
-    from the last keyframe before it by the dead-reckoned motion (its covariance added)."""
+    """Each output instant's pose (n, 3) and covariance (n, 3, 3, room frame) between the
+    keyframes k and k + 1 either side of it.
+
+    The pose is carried from k by the dead-reckoned motion, and the mismatch at k + 1 of
+    that carried motion is shared out in proportion to the motion's variance so far
+    (a random walk pinned at both ends); the covariance is the two keyframes' marginals
+    weighed the same way, plus the bridge's own ``a (1 - a) Q`` (``a`` the fraction).
+    """
+    n_k = len(keys)
     i = np.clip(np.searchsorted(t_pose, t_out + 1e-9, side="right") - 1, 0, len(t_pose) - 1)
     k = np.searchsorted(keys, i, side="right") - 1
-    rel = motion.relative(keys[k], i)
-    Q = motion.covariance(keys[k], i)
-    th = kposes[k, 2]
+    k1 = np.minimum(k + 1, n_k - 1)
+    room = _rot3(kposes[:, 2]) @ kcov @ _rot3(kposes[:, 2]).transpose(0, 2, 1)
+    pose, Q = _carried(motion, keys[k], i, kposes[k])
+    end, QT = _carried(motion, keys[k], keys[k1], kposes[k])
+    span = np.trace(QT, axis1=1, axis2=2)
+    a = np.where(
+        (k1 > k) & (span > 0), np.trace(Q, axis1=1, axis2=2) / np.maximum(span, 1e-300), 0.0
+    )
+    a = np.clip(a, 0.0, 1.0)
+    miss = kposes[k1] - end
+    miss[:, 2] = np.remainder(miss[:, 2] + math.pi, 2 * math.pi) - math.pi
+    pose = pose + a[:, None] * miss
+    pose[:, 2] = np.remainder(pose[:, 2] + math.pi, 2 * math.pi) - math.pi
+    w = a[:, None, None]
+    P = (1 - w) * room[k] + w * room[k1] + w * (1 - w) * QT
+    return pose, P
+
+
+def _carried(motion: _Motion, a, b, start) -> tuple[np.ndarray, np.ndarray]:
+    """Poses (n, 3) at step indices ``b`` from ``start`` (n, 3) at step indices ``a`` by
+    the dead-reckoned motion, and that motion's covariance in the room frame."""
+    rel = motion.relative(a, b)
+    th = start[:, 2]
     c, s = np.cos(th), np.sin(th)
-    x = kposes[k, 0] + c * rel[:, 0] - s * rel[:, 1]
-    y = kposes[k, 1] + s * rel[:, 0] + c * rel[:, 1]
-    theta = np.remainder(th + rel[:, 2] + math.pi, 2 * math.pi) - math.pi
+    x = start[:, 0] + c * rel[:, 0] - s * rel[:, 1]
+    y = start[:, 1] + s * rel[:, 0] + c * rel[:, 1]
     R = _rot3(th)
-    Pk = R @ kcov[k] @ R.transpose(0, 2, 1)  # body tangent -> room frame
-    F = np.repeat(np.eye(3)[None], len(k), axis=0)
-    F[:, 0, 2] = -(y - kposes[k, 1])
-    F[:, 1, 2] = x - kposes[k, 0]
-    P = F @ Pk @ F.transpose(0, 2, 1) + R @ Q @ R.transpose(0, 2, 1)
-    return np.column_stack([x, y, theta]), P
+    return np.column_stack([x, y, th + rel[:, 2]]), R @ motion.covariance(a, b) @ R.transpose(
+        0, 2, 1
+    )
 
 
 # --- incremental ------------------------------------------------------------------------------
@@ -708,7 +843,9 @@ class ISAM2Smoother(BatchSmoother):
     At every reading, the motion since the last keyframe becomes a new keyframe when it
     passes the keyframe thresholds; the reading's factors go in, and iSAM2 updates the
     affected part of the solution. The pose reported between readings is the latest
-    keyframe's estimate carried by the dead-reckoned motion since.
+    keyframe's estimate carried by the dead-reckoned motion since. Online, the motion's
+    calibration is the filter's as it goes (its bias estimate, unit scales): the
+    alternation of the batch needs the whole log.
     """
 
     def result(self, frame: pd.DataFrame) -> pd.DataFrame:
@@ -727,9 +864,8 @@ class ISAM2Smoother(BatchSmoother):
         for f in self.builder.priors(self._pose0):
             graph.add(f)
         values.insert(_X(0), _pose(g, self._pose0))
-        values.insert(_c_key(), self.builder.cal0)
         self.isam.update(graph, values)
-        self._key, self._key_step, self._still_done = 0, 0, 0
+        self._key, self._key_step = 0, 0
         self._seen: set = set()
         self._kpose = self._pose0.copy()
         self._kcov = np.diag(np.square([self.front.params.initial_xy_std_m] * 2
@@ -759,20 +895,14 @@ class ISAM2Smoother(BatchSmoother):
         travel = float(np.abs(s["dP"]).sum())
         turn = float(np.abs(s["w"] * s["dt"]).sum())
         if n and (travel >= gp.keyframe_travel_m or turn >= gp.keyframe_turn_rad):
-            r, J = motion.relative(0, n), motion.jacobian(0, n)
-            cov = motion.covariance(0, n)
-            graph.add(self.builder.odometry(self._key, self._key + 1, r[0], J[0], cov[0],
-                                            self._cal))  # fmt: skip
+            r, cov = motion.relative(0, n), motion.covariance(0, n)
+            graph.add(self.builder.odometry(self._key, self._key + 1, r[0], cov[0]))
             values.insert(_X(self._key + 1), _pose(g, self.front.pose))
             self._key += 1
             self._key_step += n
             self._seen = set()
             n = 0
             s, motion = self._since_key()
-        runs = _standstill_runs(self.recorder.still[self._still_done :], math.inf)
-        self._still_done = len(self.recorder.still)
-        for run in runs:
-            graph.add(self.builder.standstill(run))
         t = rd[0] - (self.builder.latency_s if rd[1] == "beacon" else 0.0)
         t_steps = s["t"]
         i = int(np.searchsorted(t_steps, t + 1e-9, side="right")) if n else 0
@@ -793,7 +923,7 @@ class ISAM2Smoother(BatchSmoother):
         est = self.isam.calculateEstimatePose2(_X(self._key))
         self._kpose = np.array([est.x(), est.y(), est.theta()])
         self._kcov = self.isam.marginalCovariance(_X(self._key))
-        self._cal = self.isam.calculateEstimateVector(_c_key())
+        self._cal = np.array([self.front.gyro_bias_rad_s, 1.0, 1.0])
         self._cache = None
 
     def _current(self) -> tuple[np.ndarray, np.ndarray]:

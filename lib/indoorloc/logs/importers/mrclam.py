@@ -103,7 +103,7 @@ def import_mrclam(src: Path, robot: int = 3) -> Log:
         "odometry.csv holds the logged velocity COMMANDS, not encoder measurements; "
         "they lead the true motion by about 0.17 s and overstate it (README)",
         f"{len(odo) - len(keep_odo)} odometry rows with a repeated time removed (last kept)",
-        "camera mounting pose unknown: zero offset assumed",
+        "camera mounting pose unknown: zero offset assumed, landmark_mount_stated = false",
         "ground truth: Vicon motion capture",
     ]
     meta = {
@@ -115,6 +115,7 @@ def import_mrclam(src: Path, robot: int = 3) -> Log:
             name=f"UTIAS MRCLAM robot {robot}",
             citation="leung2011mrclam",
             odometry_is_commands=True,
+            landmark_mount_stated=False,
             sightings_total=len(meas),
             sightings_of_robots_removed=int(of_robots.sum()),
             sightings_unknown_barcode_removed=int(unknown.sum()),
