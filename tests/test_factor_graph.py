@@ -119,6 +119,37 @@ def test_smoother_finds_a_range_offset_and_a_mount_yaw():
     assert evaluate(log.ground_truth, est)["ate_rmse_m"] < 1.1 * clean
 
 
+def test_beacon_factor_weighs_the_fix_in_the_room_frame():
+    """A fix of a sensor mounted off the axle, as GTSAM's pose prior on the robot: for a
+    small error of the robot's pose, the factor's cost is the fix's room-frame
+    Mahalanobis distance of the sensor's place and heading, lever arm included."""
+    import gtsam
+
+    from indoorloc.fusion.factor_graph import _GraphBuilder
+
+    log = cf.matched_log(np.random.default_rng(1), replace(MATCHED, duration_s=5.0))
+    meta = {**log.meta, "sensors": {"northstar": {"stream": "beacon", "mount": {
+        "x_m": 0.2, "y_m": -0.1, "theta_rad": 0.3}}}}  # fmt: skip
+    front = make("ekf", Log(meta, log.streams))
+    builder = _GraphBuilder(front, GraphParams())
+    x = np.array([1.0, 2.0, 0.7])
+    m = np.array([0.2, -0.1, 0.3])
+    c, s = math.cos(x[2]), math.sin(x[2])
+    z = {"x": x[0] + c * m[0] - s * m[1], "y": x[1] + s * m[0] + c * m[1],
+         "theta": x[2] + m[2], "var_x": 4e-4, "var_y": 1e-4, "var_theta": 1e-3}  # fmt: skip
+    (factor,) = builder.reading(0, gtsam.Pose2(), (0.0, "beacon", z, tuple(x), 1e-4))
+    R = np.diag([4e-4, 1e-4, 1e-3])
+    for d in ([0.003, -0.002, 0.0], [0.0, 0.0, 0.004], [0.002, 0.001, -0.003]):
+        y = x + np.array(d)
+        v = gtsam.Values()
+        v.insert(gtsam.symbol("x", 0), gtsam.Pose2(*y))
+        cy, sy = math.cos(y[2]), math.sin(y[2])
+        e = np.array([y[0] + cy * m[0] - sy * m[1] - z["x"], y[1] + sy * m[0] + cy * m[1] - z["y"],
+                      y[2] + m[2] - z["theta"]])  # fmt: skip
+        expected = 0.5 * e @ np.linalg.solve(R, e)
+        assert abs(factor.error(v) - expected) < 0.02 * expected
+
+
 def _log(name):
     if not datasets.available(name):
         pytest.skip(f"{name} not available (set INDOORLOC_DATA_DIR)")
