@@ -167,7 +167,7 @@ def mrclam():
 
 def test_mrclam_batch_is_consistent(mrclam):
     s = mrclam.scores.astype(float).loc["smoother"]
-    # measured 3.16
+    # measured 2.69
     assert 1.5 <= s["nees_mean"] <= 6.0
 
 
