@@ -651,7 +651,8 @@ class BatchSmoother(Estimator):
         keys, spans = keyframes(s, gp, i_read)
         k_read = np.searchsorted(keys, i_read)
         kept = self._kept(spans, i_read)
-        readings, sightings = self._readings(builder, k_read, kept)
+        fixed, _ = self._readings(builder, k_read, kept, "beacon")
+        readings, sightings = self._readings(builder, k_read, kept, "landmark_obs")
         values = g.Values()
         for k, i in enumerate(keys):
             values.insert(_X(k), _pose(g, ekf_pose[i]))
@@ -670,8 +671,9 @@ class BatchSmoother(Estimator):
             self.rounds += 1
             motion = _Motion(s, cal, self.front.params)
             if r and len(sightings):  # the sightings read through the new calibration
-                readings, sightings = self._readings(builder, k_read, kept)
-            graph = g.NonlinearFactorGraph(readings)
+                readings, sightings = self._readings(builder, k_read, kept, "landmark_obs")
+            graph = g.NonlinearFactorGraph(fixed)
+            graph.push_back(readings)
             rel, cov = motion.relative(keys[:-1], keys[1:]), motion.covariance(keys[:-1], keys[1:])
             for k in range(len(keys) - 1):
                 graph.add(builder.odometry(k, k + 1, rel[k], cov[k]))
@@ -734,18 +736,21 @@ class BatchSmoother(Estimator):
             seen.add(target)
         return keep
 
-    def _readings(self, builder, k_read, kept):
-        """The priors and the kept readings' factors, each reading on its own keyframe;
-        and the sightings (keyframe, landmark, range m, bearing rad, their variances)."""
+    def _readings(self, builder, k_read, kept, stream: str):
+        """The kept readings of ``stream``, each on its own keyframe, as factors (with the
+        pose prior, for the beacon); and the sightings (keyframe, landmark, range m,
+        bearing rad, their variances)."""
         g = _gtsam()
         graph = g.NonlinearFactorGraph()
-        builder.landmarks_added = set()
-        for f in builder.priors(self._pose0):
-            graph.add(f)
+        if stream == "beacon":
+            for f in builder.priors(self._pose0):
+                graph.add(f)
+        else:
+            builder.landmarks_added = set()
         identity = g.Pose2()
         sightings = []
         for rd, kk, keep in zip(self.recorder.readings, k_read, kept, strict=True):
-            if not keep:
+            if not keep or rd[1] != stream:
                 continue
             factors = builder.reading(int(kk), identity, rd)
             for f in factors:
