@@ -23,12 +23,13 @@ parse:
 bibtex_bibfiles:
   - book/references.bib
 
-# Launch buttons (Binder, Colab, JupyterHub) need the public repository's address:
-# set repository.url to where this book is published (a fork works too). Binder builds
-# from .binder/ (the pinned environment.txt). Colab cannot run a MyST .md file: the theme
-# links a page's .ipynb instead when one sits beside its source at build time, so
-# `make book` writes those copies first (`make notebooks`); publish them on the branch
-# Colab and Binder read.
+# Launch buttons need the public repository's address: set repository.url to where this
+# book is published (a fork works too). A launch button opens a page's .ipynb (the theme
+# links it when one sits beside the source at build time, so `make book` writes those
+# copies first, `make notebooks`). The repository holds only the MyST sources, so the
+# button is Binder's: Binder builds from .binder/ (the pinned environment.txt), and its
+# postBuild writes the same .ipynb copies. Colab opens a notebook straight from the
+# repository and has no such step, so it gets no button.
 repository:
   url: https://github.com/indoorloc/indoorloc
   path_to_book: ""
@@ -37,7 +38,6 @@ repository:
 launch_buttons:
   notebook_interface: jupyterlab
   binderhub_url: https://mybinder.org
-  colab_url: https://colab.research.google.com
   thebe: false
 
 html:

@@ -262,6 +262,10 @@ def test_page_is_clean(site, browser, file):
     )
     wrong = [h for h in launch if not re.search(r"\.ipynb($|[?#])", h)]
     assert not wrong, f"launch links that do not open a notebook: {wrong}"
+    # Colab would open the .ipynb from the repository, which holds only the MyST sources
+    assert not [h for h in launch if "colab.research.google.com" in h]
+    if file.startswith("notebooks/"):
+        assert any("mybinder.org" in h for h in launch), "a chapter without its Binder button"
 
 
 @pytest.mark.parametrize("file", CONVERTED_PAGES)
