@@ -320,6 +320,7 @@ def test_the_index_lists_the_glossary_and_the_chapters_topics(site, browser):
     # the chapters' own entries lead into the chapters, not only to the glossary
     chapters = {href.split("#")[0] for _, href in entries if href.startswith("notebooks/")}
     assert len(chapters) >= 12, sorted(chapters)
+    browser.get(f"{site}/notebooks/odometry.html")  # a chapter's sidebar leads to the index
     toc_links = browser.execute_script(
         "return Array.from(document.querySelectorAll('nav a')).map(a => a.getAttribute('href'))"
     )
