@@ -59,6 +59,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import pandas as pd
 
+from ..geometry import wrap_angle
 from ..logs.sensors import sensor_mount
 from .base import COV_COLUMNS, Estimator, method_class, register_method
 from .ekf import EKFParams, process_noise, unicycle_step
@@ -510,8 +511,7 @@ def calibration_update(motion: _Motion, keys, kposes, cal0, prior_std, still, sa
     c, s = np.cos(pa[:, 2]), np.sin(pa[:, 2])
     dx, dy = pb[:, 0] - pa[:, 0], pb[:, 1] - pa[:, 1]
     h = np.column_stack([c * dx + s * dy, -s * dx + c * dy,
-                         np.remainder(pb[:, 2] - pa[:, 2] - r[:, 2] + math.pi, 2 * math.pi)
-                         - math.pi + r[:, 2]])  # fmt: skip
+                         wrap_angle(pb[:, 2] - pa[:, 2] - r[:, 2]) + r[:, 2]])  # fmt: skip
     e = h - r  # the motion the poses imply, less the one measured at motion.cal
     JtW = np.einsum("kia,kij->kaj", J, W)
     A = np.einsum("kaj,kjb->ab", JtW, J) + np.diag(1.0 / np.square(prior_std))
@@ -547,7 +547,7 @@ def sensor_update(kposes, landmarks, sightings, prior, prior_std, start, huber_k
         dx, dy = L[:, 0] - px, L[:, 1] - py
         q2 = dx * dx + dy * dy
         q = np.sqrt(q2)
-        eb = np.remainder(np.arctan2(dy, dx) - X[:, 2] - m[2] - b + math.pi, 2 * math.pi) - math.pi
+        eb = wrap_angle(np.arctan2(dy, dx) - X[:, 2] - m[2] - b)
         er = q - (r - m[3])
         # d(bearing, range) / d(mount): through the sensor's place, and the yaw directly
         dbx, dby = dy / q2, -dx / q2  # d bearing / d(px, py)
@@ -818,9 +818,9 @@ def _carry(motion: _Motion, keys, kposes, kcov, t_pose, t_out) -> tuple[np.ndarr
     )
     a = np.clip(a, 0.0, 1.0)
     miss = kposes[k1] - end
-    miss[:, 2] = np.remainder(miss[:, 2] + math.pi, 2 * math.pi) - math.pi
+    miss[:, 2] = wrap_angle(miss[:, 2])
     pose = pose + a[:, None] * miss
-    pose[:, 2] = np.remainder(pose[:, 2] + math.pi, 2 * math.pi) - math.pi
+    pose[:, 2] = wrap_angle(pose[:, 2])
     w = a[:, None, None]
     P = (1 - w) * room[k] + w * room[k1] + w * (1 - w) * QT
     return pose, P
