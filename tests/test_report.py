@@ -191,11 +191,26 @@ def command_log(seed: int, range_scale: float = 1.0) -> Log:
 @pytest.mark.parametrize("seed", [0, 1])
 def test_command_calibration_recovers_delay_and_scales(seed):
     cal = calibrate_commands(command_log(seed))
-    assert abs(cal.delay_s - DELAY_S) <= 0.03  # the grid is 10 ms
+    assert abs(cal.delay_s - DELAY_S) <= 0.03
     assert abs(cal.v_scale - KV) < 0.03
     assert abs(cal.omega_scale - KW) < 0.02
     fixed = apply_command_calibration(command_log(seed), cal)
     assert fixed.meta["command_calibration"]["delay_s"] == cal.delay_s
+
+
+def test_command_calibration_states_uncertainties_that_cover_the_truth():
+    """The jackknife's standard errors are neither zero nor much smaller than the
+    errors they describe: over four logs the normalized errors stay within 3.5 and their
+    RMS near one (measured 1.3)."""
+    z = []
+    for seed in range(4):
+        cal = calibrate_commands(command_log(seed))
+        stds = (cal.delay_std_s, cal.v_scale_std, cal.omega_scale_std)
+        assert all(0.0 < s < 0.1 for s in stds)
+        errors = (cal.delay_s - DELAY_S, cal.v_scale - KV, cal.omega_scale - KW)
+        z += [e / s for e, s in zip(errors, stds, strict=True)]
+    assert max(abs(v) for v in z) < 3.5
+    assert 0.3 < np.sqrt(np.mean(np.square(z))) < 2.0
 
 
 def test_analyse_takes_the_verdicts_run_instead_of_running_it_again():

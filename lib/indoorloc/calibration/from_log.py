@@ -30,8 +30,9 @@ the wheels claim. :func:`calibrate_log` estimates, each with a 1-sigma uncertain
     ``beacon_latency_s``);
 ``command_*``
     commanded velocities (``[source] odometry_is_commands``) with landmark sightings:
-    their delay and scales (:func:`.commands.calibrate_commands`), printed only:
-    ``indoorloc report`` applies them to the commands itself.
+    their delay and scales (:func:`.commands.calibrate_commands`), printed only: the
+    recommended estimator (:func:`self_calibration`) and ``indoorloc report`` apply them
+    to the commands themselves.
 
 Why the wheels are fitted against the gyro and not the other way: the two only give the
 ratio of their scales, and a wheelbase is uncertain by per cent (the tyres' contact)
@@ -417,10 +418,13 @@ def _commands(log: Log, src: dict, out: LogCalibration) -> None:
     if not (src.get("odometry_is_commands") and log.landmark_obs is not None):
         return
     cal = calibrate_commands(log)
-    how = f"landmark sightings, {cal.pairs} pairs (applied by indoorloc report; not written)"
-    out.estimates["command_delay_s"] = Estimate(cal.delay_s, 0.01, "s", how)
-    out.estimates["command_v_scale"] = Estimate(cal.v_scale, math.nan, "", how)
-    out.estimates["command_omega_scale"] = Estimate(cal.omega_scale, math.nan, "", how)
+    how = (
+        f"landmark sightings, {cal.pairs} pairs (not written: the recommended estimator "
+        "and indoorloc report apply it themselves)"
+    )
+    out.estimates["command_delay_s"] = Estimate(cal.delay_s, cal.delay_std_s, "s", how)
+    out.estimates["command_v_scale"] = Estimate(cal.v_scale, cal.v_scale_std, "", how)
+    out.estimates["command_omega_scale"] = Estimate(cal.omega_scale, cal.omega_scale_std, "", how)
 
 
 def _turns(log: Log, stops: Stops, bias: Estimate, out: LogCalibration) -> None:
