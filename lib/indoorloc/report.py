@@ -147,7 +147,7 @@ def prepare(log: Log, mount: MountCalibration | str | None = "auto") -> tuple[Lo
     src = log.meta.get("source", {})
     info: dict = {}
     if src.get("odometry_is_commands") and log.landmark_obs is not None:
-        cal = calibrate_commands(log)
+        cal = calibrate_commands(log, jackknife=False)
         log = apply_command_calibration(log, cal)
         info = {
             "delay_s": cal.delay_s,

@@ -122,6 +122,7 @@ def calibrate_commands(
     log,
     max_gap_s: float = 1.0,
     delays_s: np.ndarray | None = None,
+    jackknife: bool = True,
 ) -> CommandCalibration:
     """Estimate the command delay and scales of a log from its landmark sightings alone.
 
@@ -136,7 +137,9 @@ def calibrate_commands(
     linear least squares (range equation for ``k_v``, then the bearing equation for
     ``k_w``); the delay with the least clipped bearing residual wins, refined between
     its grid neighbours. The uncertainties come from refitting with each of
-    :data:`JACKKNIFE_BLOCKS` stretches of time left out, near the best delay.
+    :data:`JACKKNIFE_BLOCKS` stretches of time left out, near the best delay
+    (``jackknife=False``: not computed, NaN; an estimator that only applies the values
+    saves the refits).
 
     Returns
     -------
@@ -146,6 +149,8 @@ def calibrate_commands(
     grid = np.arange(0.0, 0.5, DELAY_STEP_S) if delays_s is None else np.asarray(delays_s)
     everything = np.ones(len(pairs), dtype=bool)
     delay, kv, kw = pairs.best(grid, everything)
+    if not jackknife:
+        return CommandCalibration(delay, kv, kw, len(pairs))
     near = grid[np.abs(grid - delay) <= 5.5 * DELAY_STEP_S]
     if len(near) < 3:
         near = grid

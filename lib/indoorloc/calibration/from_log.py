@@ -584,7 +584,7 @@ def self_calibration(log: Log) -> dict:
             }  # fmt: skip
     src = log.meta.get("source", {})
     if src.get("odometry_is_commands") and log.landmark_obs is not None:
-        c = calibrate_commands(log)
+        c = calibrate_commands(log, jackknife=False)
         cal.update(
             c_left=c.v_scale,
             c_right=c.v_scale,
