@@ -76,6 +76,25 @@ def test_param_wins_over_the_logs_stated_noise():
         assert mine.landmark_range_std_m == noise["range_std_m"]
 
 
+def test_param_beacon_noise_reaches_the_beacon_error_block():
+    # a Northstar-type log without var_* columns: the coloured-noise block splits the
+    # fix's variance into its slow and white parts; --param must set the variance split
+    log = matched_log(np.random.default_rng(0), replace(STOPS, duration_s=5.0))
+    assert "var_x" not in log.beacon
+    est = fusion.make(fusion.DEFAULT_METHOD, log)
+    p = override(est.params, ["xy_std_m=0.3", "theta_std_rad=0.2"])
+    mine = fusion.make(fusion.DEFAULT_METHOD, log, params=p)
+    mine.start(0.0, (0.0, 0.0, 0.0))
+    f = mine.filter
+    block = f._block["beacon_error"]
+    i, white = block.index, block.params.white_frac
+    assert f.P[i, i] == pytest.approx((1.0 - white) * 0.3**2)  # the slow part's prior
+    assert f.P[i + 2, i + 2] == pytest.approx((1.0 - white) * 0.2**2)
+    d = block.before_beacon(f, {"x": 0.0, "y": 0.0, "theta": 0.0})  # the white part: R
+    assert d["var_x"] == pytest.approx(white * 0.3**2)
+    assert d["var_theta"] == pytest.approx(white * 0.2**2)
+
+
 def test_monitor_stays_quiet_on_consistent_innovations_and_fires_on_large_ones():
     rng = np.random.default_rng(0)
     gates = {2: float(chi2.ppf(0.999, 2))}

@@ -115,8 +115,6 @@ def test_every_estimator_picks_the_stated_noise_up():
             assert p.gyro_rate_var_rad2_s == pytest.approx(4e-6)
             assert p.gyro_sample_std_rad_s == pytest.approx(2e-3 * math.sqrt(f))
             assert p.initial_bias_std_rad_s == 1e-3
-            if "beacon_error" in est._block:  # ekf_coloured and ekf_coloured_thinned
-                assert est._block["beacon_error"].params.xy.xy_std_m == 0.123
         elif isinstance(est, ParticleFilter):
             p = est.params
             assert p.beacon.xy_std_m == 0.123 and p.landmark_bearing_std_rad == 0.04

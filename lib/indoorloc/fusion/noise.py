@@ -131,8 +131,7 @@ def resolve(meta: dict | None, params, robot=None):
     """``params`` with the noise ``meta`` states applied; unchanged where the log is silent.
 
     ``params`` is any of :class:`~indoorloc.fusion.ekf.EKFParams`,
-    :class:`~indoorloc.fusion.ekf.BeaconNoise`,
-    :class:`~indoorloc.fusion.ekf.BeaconErrorParams`, :class:`~indoorloc.fusion.pf.PFParams`,
+    :class:`~indoorloc.fusion.ekf.BeaconNoise`, :class:`~indoorloc.fusion.pf.PFParams`,
     :class:`~indoorloc.fusion.methods.Method2Params`,
     :class:`~indoorloc.fusion.gyrodometry.ThesisKFParams` (which needs ``robot`` for the
     wheelbase). The log's stated values win over the dataclass's, also over a variant's
@@ -201,10 +200,6 @@ def _pf(meta, p, robot=None):
     return replace(p, **ch)
 
 
-def _errors(meta, e, robot=None):
-    return replace(e, xy=_beacon(meta, e.xy))
-
-
 def _method2(meta, p, robot=None):
     b, g = stated_noise(meta, "beacon"), stated_noise(meta, "gyro")
     ch = {}
@@ -239,7 +234,6 @@ def _thesis_kf(meta, p, robot=None):
 _RESOLVERS = {
     "EKFParams": _ekf,
     "BeaconNoise": _beacon,
-    "BeaconErrorParams": _errors,
     "PFParams": _pf,
     "Method2Params": _method2,
     "ThesisKFParams": _thesis_kf,

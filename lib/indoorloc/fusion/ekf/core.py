@@ -47,7 +47,7 @@ from .models import (
     sensor_xy,
     unicycle_step,
 )
-from .options import BeaconErrorParams, EKFParams, make_blocks
+from .options import EKFParams, make_blocks
 
 __all__ = [
     "EKF",
@@ -239,9 +239,6 @@ class EKF(Estimator):
         self.flips = 0
         self.resets = 0
         self.blocks = make_blocks(blocks)
-        for b in self.blocks:
-            if isinstance(b.params, BeaconErrorParams):  # the beacon's stated noise wins
-                b.params = resolve(self.meta, b.params)
         self.dense = bool(dense or self.blocks)
         """Whether the state is a vector (``kf.x``, ``kf.P``), not the plain floats."""
         self.filterpy = bool(dense)

@@ -159,10 +159,13 @@ class BeaconErrorParams:
     housing). Treating such fixes as independent makes a filter overconfident; carrying
     the errors as states (Bar-Shalom et al. 2001, Sec. 8.3: coloured noise by state
     augmentation) keeps it honest.
+
+    The fix's total error std is the filter's own :attr:`EKFParams.beacon` (the log's
+    ``var_*`` columns where it has them): the one statement of the beacon's noise that
+    the log's ``[sensors.NAME.noise]`` and ``--param xy_std_m`` set, split here into its
+    white and slow parts.
     """
 
-    xy: BeaconNoise = field(default_factory=BeaconNoise)
-    """Total error std against distance, when the log reports no variances (thesis)."""
     corr_length_m: float = 0.5
     """Travel over which the slowly varying error decorrelates (the ceiling's relief as
     the detector sees it changes; a choice: the thesis gives none)."""
@@ -347,8 +350,9 @@ class BeaconError(StateBlock):
 
     The slow errors are first-order Gauss-Markov in distance travelled,
     ``phi = exp(-|dP| / corr_length_m)``, with a spread that follows the sensor: each
-    fix's reported variance (or :class:`BeaconNoise`) times ``1 - white_frac``; when the
-    spread changes, the error state is rescaled with it (a scaled Gauss-Markov process).
+    fix's reported variance (or the filter's :class:`BeaconNoise`) times
+    ``1 - white_frac``; when the spread changes, the error state is rescaled with it (a
+    scaled Gauss-Markov process).
     The offsets are the frame's tilt or mis-survey and the detector's yaw in its housing:
     the heading offset is the in-filter alternative to
     :func:`~indoorloc.fusion.ekf.calibrate_mount_yaw`.
@@ -358,7 +362,7 @@ class BeaconError(StateBlock):
 
     def prior(self, est, x, P):
         e, i = self.params, self.index
-        sxy, sth = e.xy.std(*sensor_xy(x, est.beacon_mount))
+        sxy, sth = est.params.beacon.std(*sensor_xy(x, est.beacon_mount))
         slow = math.sqrt(1.0 - e.white_frac)
         self.slow_std = (slow * sxy, slow * sth)
         P[i, i] = P[i + 1, i + 1] = self.slow_std[0] ** 2
@@ -388,7 +392,8 @@ class BeaconError(StateBlock):
         """Split the fix's variance: the slow part rescales the error states, the
         white part (``white_frac``) is the update's R."""
         e = self.params
-        vx, vy, vth = beacon_variances(e.xy, *sensor_xy(est.kf.x, est.beacon_mount), d)
+        xy = sensor_xy(est.kf.x, est.beacon_mount)
+        vx, vy, vth = beacon_variances(est.params.beacon, *xy, d)
         vxy = 0.5 * (vx + vy)
         slow = 1.0 - e.white_frac
         self._rescale(est, math.sqrt(slow * vxy), math.sqrt(slow * vth))
