@@ -145,10 +145,10 @@ def test_a_log_without_motion_is_one_line_naming_it(tmp_path, cli, valid_log_dir
 
 @pytest.mark.slow
 def test_experiment2_after_calibrate_as_with_the_known_calibration():
-    """Issue 16's defect: a simulated experiment 2 localized as it comes (the gyro's
-    0.3 deg/s bias uncorrected) loses the robot; after ``calibrate`` the thesis's methods
-    give Table 3's errors or better, within 1.5 points of the same log with the
-    simulator's own calibration."""
+    """Issue 16's defect: a simulated experiment 2 localized as it comes (its meta.toml
+    states the gyro's nominal 0.3 deg/s bias, not this unit's, which Eq. 9's spread puts
+    elsewhere) strays; after ``calibrate`` the thesis's methods give Table 3's errors
+    or better, within 1.5 points of the same log with the simulator's own calibration."""
     sc = get_scenario("exp2")
     log = run_scenario(sc, seed=0)
     cal = calibrate_log(log, mount=False)
@@ -161,7 +161,8 @@ def test_experiment2_after_calibrate_as_with_the_known_calibration():
             r = evaluate(log.ground_truth, localize(lg, method))
         return r["error_pct_of_distance"]["mean"]
 
-    assert pct(log, "gyrodometry") > 20.0  # the defect, as filed (74 %)
+    # measured 10.2 % as it comes (76 % as filed, before the log stated its gyro), 1.7 %
+    assert pct(log, "gyrodometry") > 3.0 * pct(ours, "gyrodometry")
     for method in ("gyrodometry", "method1", "method2"):
         e_ours, e_known = pct(ours, method), pct(known, method)
         assert e_ours <= THESIS_TABLE3_PCT["experiment2"][method][1], method

@@ -46,6 +46,32 @@ def test_blocks_follow_the_streams():
     assert choose_blocks(laser, True) == ("odometry_scales", "range_scale")
     assert choose_blocks(laser, False) == ()  # sightings without a map cannot be used
     assert choose_blocks({"wheels": ["t"], "gyro": ["t"]}, False) == ()
+    # a gyro that states its scale error's spread adds the scale as a state
+    meta = {"sensors": {"gyro": {"noise": {"scale_std": 0.005}}}}
+    assert choose_blocks({"wheels": ["t"], "gyro": ["t"]}, False, meta) == ("gyro_scale",)
+    assert choose_blocks(northstar | {"gyro": ["t"]}, False, meta)[-1] == "gyro_scale"
+    assert choose_blocks(northstar, False, meta) == choose_blocks(northstar, False)  # no gyro
+
+
+def test_stated_gyro_scale_becomes_the_scale_state_and_param_still_wins():
+    log = matched_log(np.random.default_rng(0), replace(STOPS, duration_s=5.0))
+    noise = {"scale_std": 0.005, "scale_corr_time_s": 300.0}
+    log = Log({**log.meta, "sensors": {**log.meta["sensors"], "gyro": {"noise": noise}}},
+              log.streams)  # fmt: skip
+    plain = fusion.make("ekf", log)  # no scale state: the spread per radian turned
+    assert plain.params.gyro_scale_var_per_rad == pytest.approx(0.005**2)
+    est = fusion.make(fusion.DEFAULT_METHOD, log)
+    assert est.variant.endswith("+gyro_scale")
+    block = est.filter._block["gyro_scale"]
+    assert (block.params.std, block.params.time_constant_s) == (0.005, 300.0)
+    assert est.filter.params.gyro_scale_var_per_rad == 0.0  # the state carries it
+    est.start(0.0, (0.0, 0.0, 0.0))
+    assert est.filter.P[block.index, block.index] == pytest.approx(0.005**2)
+    mine = override(est.params, ["gyro_scale_var_per_rad=3e-5"])
+    assert (
+        fusion.make(fusion.DEFAULT_METHOD, log, params=mine).filter.params.gyro_scale_var_per_rad
+        == 3e-5
+    )
 
 
 def test_param_overrides_are_typed_and_unknown_keys_named():
@@ -211,7 +237,7 @@ def experiment2_runs():
 
 @pytest.mark.slow
 def test_simulated_experiment2_ends_within_1pct_of_distance_on_8_seeds(experiment2_runs):
-    # Eq. 27 at the end of each run, every seed (measured 0.14-0.66 %)
+    # Eq. 27 at the end of each run, every seed (measured 0.17-0.82 %)
     assert max(final for final, _, _ in experiment2_runs) <= 1.0
     # the wheels' size error (the lab robot's tyres are 4.5 % small) is in the scale state
     k_v = [f.odometry_scales[0] for _, _, f in experiment2_runs]
@@ -220,15 +246,14 @@ def test_simulated_experiment2_ends_within_1pct_of_distance_on_8_seeds(experimen
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(
-    strict=True,
-    reason="issue 16 target not met yet: mean NEES over the 8 seeds 1.47 (0.75-3.15), "
-    "under 1.5: the filter is cautious there, its stated uncertainties above the "
-    "simulator's (a 1 % gyro scale per radian turned against the simulated gyro's 0.5 %; "
-    "the start pose to 2 cm and 1 deg, the simulated run starting on it exactly)",
-)
 def test_simulated_experiment2_is_consistent_on_8_seeds(experiment2_runs):
+    # the simulated log states its gyro (noise, bias, scale spread and drift): the
+    # filter told the truth carries the scale as a state; measured 2.04 (0.93-4.35).
+    # The start pose is stated to 2 cm and 1 deg, the run starting on it exactly: that
+    # keeps x and y below 1 (0.1-0.9), the heading is near it (0.4-3.8)
     assert 1.5 <= np.mean([nees for _, nees, _ in experiment2_runs]) <= 6.0
+    assert all(f.name.startswith("ekf_coloured_thinned") for _, _, f in experiment2_runs)
+    assert all("gyro_scale" in f._block for _, _, f in experiment2_runs)
 
 
 def test_localize_without_method_runs_the_default(tmp_path, cli):

@@ -23,7 +23,9 @@ from ..robot import PIONEER_3DX
 from . import register
 
 __all__ = [
+    "HELD_OUT_VARIANTS",
     "HELD_OUT_WORLD",
+    "POSTS",
     "STOPS",
     "MatchedConfig",
     "held_out_log",
@@ -72,11 +74,16 @@ class MatchedConfig:
     written to ``[sensors.northstar.params] latency_s``."""
     write_variances: bool = False
     """Write the fixes' var_x/var_y/var_theta columns (a sensor that reports its noise)."""
+    landmark_xy: tuple[tuple[float, float], ...] | None = None
+    """The landmarks' map (None: six reflectors on the walls of the 4 m x 4 m floor)."""
+    landmark_half_fov_rad: float = math.radians(60.0)
+    """A landmark is seen within this of the sensor's axis (a forward-looking sensor)."""
+    landmark_max_range_m: float = 3.0
 
 
-def _landmarks() -> pd.DataFrame:
+def _landmarks(xy=None) -> pd.DataFrame:
     # Reflectors on the four walls of the thesis's 4 m x 4 m floor.
-    xy = [(-0.5, 0.5), (-0.5, 2.5), (3.5, 0.5), (3.5, 2.5), (0.5, -0.5), (2.5, 3.5)]
+    xy = xy or [(-0.5, 0.5), (-0.5, 2.5), (3.5, 0.5), (3.5, 2.5), (0.5, -0.5), (2.5, 3.5)]
     return pd.DataFrame(
         {"landmark_id": range(len(xy)), "x": [p[0] for p in xy], "y": [p[1] for p in xy]}
     )
@@ -159,7 +166,7 @@ def matched_log(
     if c.beacon_period_s > 0:
         streams["beacon"] = _beacon(rng, c, p, t, truth)
     if c.landmark_period_s > 0:
-        lms = _landmarks()
+        lms = _landmarks(c.landmark_xy)
         streams["landmarks"] = lms
         streams["landmark_obs"] = _landmark_obs(rng, c, p, t, truth, lms)
     meta = {
@@ -219,7 +226,7 @@ def _landmark_obs(rng, c: MatchedConfig, p: EKFParams, t, truth, lms) -> pd.Data
         for lid, lx, ly in lms.itertuples(index=False):
             r = math.hypot(lx - sx, ly - sy)
             b = math.remainder(math.atan2(ly - sy, lx - sx) - sth, 2 * math.pi)
-            if r > 3.0 or abs(b) > math.radians(60):  # a forward-looking sensor
+            if r > c.landmark_max_range_m or abs(b) > c.landmark_half_fov_rad:
                 continue
             sr = max(p.landmark_range_std_m, p.landmark_range_rel * r)
             rb = math.remainder(b + rng.normal(0.0, p.landmark_bearing_std_rad), 2 * math.pi)
@@ -244,8 +251,37 @@ HELD_OUT_WORLD = replace(
 assumes, a laser better than its default landmark sensor."""
 
 
+POSTS = (
+    *((x, y) for x in (-0.5, 3.5) for y in (-0.5, 0.5, 1.5, 2.5, 3.5)),
+    *((x, y) for y in (-0.5, 3.5) for x in (0.5, 1.5, 2.5)),
+)
+"""Sixteen posts round the floor, a metre apart: a 180 deg laser sees 5 to 10 at once."""
+
+HELD_OUT_VARIANTS = {
+    "": "the base log: a laser 25 cm ahead of the axle, wheels 3 % long, no gyro",
+    "many_sightings": "a 180 deg laser (5 m) seeing 5 to 10 of 16 posts in every scan",
+    "noise_half": "the laser's noise stated at half its true value",
+    "noise_double": "the laser's noise stated at twice its true value",
+    "clock_80ms": "the laser's readings stamped 80 ms after they were taken",
+    "commands": "commanded velocities instead of wheel speeds: 0.15 s ahead of the motion, "
+    "speed 10 % and turn rate 15 % above it",
+    "wheel_gap": "no wheel samples for 5 s while the robot stands still for 7 s",
+    "mount_yaw": "the laser's mount stated 2 deg off its true yaw",
+}
+"""The unseen logs :func:`held_out_log` draws: what a new user plausibly brings."""
+
+COMMAND_LEAD_S = 0.15
+COMMAND_SCALES = (1.10, 1.15)
+"""How the ``commands`` variant's velocities misstate the motion (speed, turn rate):
+MRCLAM's lead the motion by 0.17 s and overstate it by 12 % and 23 %."""
+
+
 def held_out_log(
-    seed: int = 0, duration_s: float = 300.0, wheel_scale: float = 1.03, mount_x_m: float = 0.25
+    seed: int = 0,
+    duration_s: float = 300.0,
+    wheel_scale: float = 1.03,
+    mount_x_m: float = 0.25,
+    variant: str = "",
 ) -> Log:
     """A log unlike the book's samples, for checking a default on data it was not built on.
 
@@ -253,34 +289,64 @@ def held_out_log(
     the axle (5 Hz), no gyro, no beacon; the wheels overstate the motion by
     ``wheel_scale`` and are noisier than the EKF's defaults (:data:`HELD_OUT_WORLD`);
     the laser's noise is stated in ``[sensors.landmark_obs.noise]`` as a user would,
-    and nothing else is: no ``[calibration]``.
+    and nothing else is: no ``[calibration]``. ``variant`` (:data:`HELD_OUT_VARIANTS`)
+    changes one thing a new user's log may differ by.
     """
+    if variant not in HELD_OUT_VARIANTS:
+        raise ValueError(f"held_out_log: no variant {variant!r}; known: {list(HELD_OUT_VARIANTS)}")
+    true_yaw = math.radians(2.0) if variant == "mount_yaw" else 0.0
     cfg = replace(
         STOPS,
         duration_s=duration_s,
         beacon_period_s=0.0,
         landmark_period_s=0.2,
-        landmark_mount=(mount_x_m, 0.0, 0.0),
+        landmark_mount=(mount_x_m, 0.0, true_yaw),
     )
+    if variant == "many_sightings":
+        cfg = replace(
+            cfg, landmark_xy=POSTS, landmark_half_fov_rad=math.pi / 2, landmark_max_range_m=5.0
+        )
+    if variant == "wheel_gap":
+        cfg = replace(cfg, stop_s=7.0)  # stops at 10-17 s, 27-34 s, 44-51 s, ...
     log = matched_log(np.random.default_rng(seed), cfg, HELD_OUT_WORLD)
-    wheels = log.wheels.copy()
-    wheels[["v_left", "v_right"]] *= wheel_scale
     w = HELD_OUT_WORLD
+    stated = {
+        "half": 0.5, "double": 2.0
+    }.get(variant.removeprefix("noise_"), 1.0)  # fmt: skip
     meta = {
         "robot": log.meta["robot"],
         "sensors": {
             "landmark_obs": {
                 "mount": {"x_m": mount_x_m, "y_m": 0.0, "theta_rad": 0.0},
                 "noise": {
-                    "range_std_m": w.landmark_range_std_m,
-                    "range_rel_std": w.landmark_range_rel,
-                    "bearing_std_rad": w.landmark_bearing_std_rad,
+                    "range_std_m": stated * w.landmark_range_std_m,
+                    "range_rel_std": stated * w.landmark_range_rel,
+                    "bearing_std_rad": stated * w.landmark_bearing_std_rad,
                 },
             }
         },
         "source": {"name": "indoorloc held_out_log (a laser ahead of the axle, no gyro)"},
     }
     streams = {k: v for k, v in log.streams.items() if k != "gyro"}
+    wheels = log.wheels.copy()
+    if variant == "commands":
+        wb = log.robot.wheelbase_m
+        del streams["wheels"]
+        streams["odometry"] = pd.DataFrame({
+            "t": wheels["t"] - COMMAND_LEAD_S,
+            "v": COMMAND_SCALES[0] * 0.5 * (wheels["v_left"] + wheels["v_right"]),
+            "omega": COMMAND_SCALES[1] * (wheels["v_right"] - wheels["v_left"]) / wb,
+        }).query("t > 0").reset_index(drop=True)  # fmt: skip
+        meta["source"]["odometry_is_commands"] = True
+        return Log(meta, streams)
+    wheels[["v_left", "v_right"]] *= wheel_scale
+    if variant == "wheel_gap":
+        t = wheels["t"]
+        wheels = wheels[(t <= 45.0) | (t >= 50.0)].reset_index(drop=True)
+    if variant == "clock_80ms":
+        streams["landmark_obs"] = streams["landmark_obs"].assign(
+            t=streams["landmark_obs"]["t"] + 0.08
+        )
     return Log(meta, {**streams, "wheels": wheels})
 
 

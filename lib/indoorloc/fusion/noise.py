@@ -19,6 +19,11 @@ N^2 / tau at tau = T):
 
     gyro_rate_var_rad2_s = N^2,        gyro_sample_std_rad_s = N sqrt(f_s).      (N2)
 
+A gyro's stated scale-factor spread ``sigma_s`` (``scale_std``) turns a turn through
+``A`` rad by ``sigma_s A``: the plain filter spreads ``sigma_s^2`` over each radian
+turned (``gyro_scale_var_per_rad``, a random walk in the angle turned), a filter with the
+``gyro_scale`` state takes it (and ``scale_corr_time_s``) as that state's prior.
+
 The wheels' stated speed noise replaces the filters' per-metre travel and heading noise
 by (N1) per second; a beacon's stated std replaces :class:`~indoorloc.fusion.ekf.BeaconNoise`'s
 (flat unless the growth with distance is stated too); a landmark sensor's range std is
@@ -131,7 +136,8 @@ def resolve(meta: dict | None, params, robot=None):
     """``params`` with the noise ``meta`` states applied; unchanged where the log is silent.
 
     ``params`` is any of :class:`~indoorloc.fusion.ekf.EKFParams`,
-    :class:`~indoorloc.fusion.ekf.BeaconNoise`, :class:`~indoorloc.fusion.pf.PFParams`,
+    :class:`~indoorloc.fusion.ekf.BeaconNoise`, :class:`~indoorloc.fusion.ekf.GyroScaleParams`,
+    :class:`~indoorloc.fusion.pf.PFParams`,
     :class:`~indoorloc.fusion.methods.Method2Params`,
     :class:`~indoorloc.fusion.gyrodometry.ThesisKFParams` (which needs ``robot`` for the
     wheelbase). The log's stated values win over the dataclass's, also over a variant's
@@ -166,6 +172,16 @@ def _ekf(meta, p, robot=None):
         ch.update(gyro_rate_var_rad2_s=n * n, gyro_sample_std_rad_s=n * math.sqrt(f))
     if "bias_std_rad_s" in gyro:
         ch["initial_bias_std_rad_s"] = gyro["bias_std_rad_s"]
+    if "scale_std" in gyro:  # a scale error s turns a turn of A rad by s A (Eq. 10)
+        ch["gyro_scale_var_per_rad"] = gyro["scale_std"] ** 2
+    return replace(p, **ch)
+
+
+def _gyro_scale(meta, p, robot=None):
+    g = stated_noise(meta, "gyro")
+    ch = {"std": g["scale_std"]} if "scale_std" in g else {}
+    if "scale_corr_time_s" in g:
+        ch["time_constant_s"] = g["scale_corr_time_s"]
     return replace(p, **ch)
 
 
@@ -235,6 +251,7 @@ _RESOLVERS = {
     "EKFParams": _ekf,
     "BeaconNoise": _beacon,
     "PFParams": _pf,
+    "GyroScaleParams": _gyro_scale,
     "Method2Params": _method2,
     "ThesisKFParams": _thesis_kf,
 }

@@ -18,7 +18,7 @@ import types
 import typing
 from dataclasses import fields, is_dataclass, replace
 
-__all__ = ["given", "keep_given", "leaf_fields", "override", "parse_assignment"]
+__all__ = ["fixed", "given", "keep_given", "leaf_fields", "override", "parse_assignment"]
 
 _GIVEN = "_given_by_param"
 """Attribute of a settings object holding the dotted names :func:`override` set."""
@@ -121,6 +121,18 @@ def keep_given(source, params):
         params = _set(params, name.split("."), _get(source, name))
     _mark(params, names)
     return params
+
+
+def fixed(params, **changes):
+    """``params`` with ``changes`` applied and marked as given, so that a log's stated
+    noise does not replace them (:func:`keep_given`): for a setting that a
+    configuration fixes (a noise term that a state block carries instead); one the
+    person set (:func:`given`) is left as it is."""
+    keep = given(params)
+    changes = {k: v for k, v in changes.items() if k not in keep}
+    out = replace(params, **changes)
+    _mark(out, frozenset(keep | set(changes)))
+    return out
 
 
 def override(params, assignments: list[str]):

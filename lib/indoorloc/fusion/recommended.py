@@ -33,6 +33,13 @@ gets the same treatment as the book's:
        observe the scales, so the filter need not be told them.
    none
        motion and gyro only: the EKF with its bias state.
+   ``gyro_scale``, added to any of these
+       a gyro whose log states its scale-factor spread (``scale_std``, and
+       ``scale_corr_time_s``): the scale error as a Gauss-Markov state (Eq. 10-11) in
+       place of the plain filter's heading noise per radian turned. A slowly drifting
+       scale turns every turn of a run alike; the random walk per radian takes them as
+       independent, and on simulated experiment 2 told the simulated gyro's true 0.5 %
+       it left the heading overconfident (heading NEES up to 9.6 on a seed).
 3. **Stated noise** (``[sensors.NAME.noise]``, keys with units) replaces the filter's
    defaults, as in every estimator (:func:`indoorloc.fusion.noise.resolve`).
 4. **No silent failure** (:mod:`indoorloc.fusion.health`): each absolute stream's
@@ -56,16 +63,20 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from ..logs import Log, Message
+from ..logs.sensors import stated_noise
 from .base import Estimator, register_method
 from .ekf import (
     EKF,
     SCALE_EKF_PARAMS,
     THINNED_FIX_PARAMS,
     EKFParams,
+    GyroScaleParams,
     Preset,
     ScaleEKF,
 )
 from .health import HEALTH_CODES, HealthMonitor, HealthParams, inflate_pose
+from .noise import resolve
+from .params import fixed
 
 __all__ = [
     "BLOCKS",
@@ -96,27 +107,42 @@ BLOCKS = {
         ScaleEKF,
         replace(SCALE_EKF_PARAMS, min_fix_travel_m=THINNED_FIX_PARAMS.min_fix_travel_m),
     ),
-    (): (EKF, EKFParams()),
+    (): (
+        Preset("The EKF with its bias state (motion and gyro only).", params=EKFParams()),
+        EKFParams(),
+    ),
 }
-"""State blocks -> the filter class that carries them and its settings."""
+"""State blocks (but ``gyro_scale``, which any of them may add) -> the preset of the EKF
+that carries them and its settings."""
+BLOCKS[()][0].name = "ekf"
+
+GYRO_SCALE = "gyro_scale"
+"""The block a gyro whose scale-factor spread is stated adds (:func:`choose_blocks`)."""
 
 FIDUCIAL_COLUMNS = ("beacon_id",)
 """A beacon fix naming the marker it came from is a fiducial fix, not Northstar's."""
 
 
-def choose_blocks(streams: dict, has_map: bool) -> tuple[str, ...]:
+def choose_blocks(streams: dict, has_map: bool, meta: dict | None = None) -> tuple[str, ...]:
     """The state blocks for a log holding ``streams`` (name -> frame, or name -> columns).
 
-    ``has_map``: the log has ``landmarks.csv`` for its ``landmark_obs``.
+    ``has_map``: the log has ``landmarks.csv`` for its ``landmark_obs``. ``meta``: with a
+    gyro whose ``[sensors.NAME.noise] scale_std`` is stated, ``gyro_scale`` is added: a
+    scale error that drifts slowly (Eq. 11) turns every turn alike, which a random walk
+    per radian (the plain filter's ``gyro_scale_var_per_rad``) takes as independent.
     """
     beacon = streams.get("beacon")
     if beacon is not None and not any(c in beacon for c in FIDUCIAL_COLUMNS):
-        return NORTHSTAR_BLOCKS
-    if beacon is not None:
-        return ("odometry_scales", "range_scale", "fix_thinning")
-    if "landmark_obs" in streams and has_map:
-        return ("odometry_scales", "range_scale")
-    return ()
+        blocks = NORTHSTAR_BLOCKS
+    elif beacon is not None:
+        blocks = ("odometry_scales", "range_scale", "fix_thinning")
+    elif "landmark_obs" in streams and has_map:
+        blocks = ("odometry_scales", "range_scale")
+    else:
+        blocks = ()
+    if "gyro" in streams and "scale_std" in stated_noise(meta, "gyro"):
+        blocks = (*blocks, GYRO_SCALE)
+    return blocks
 
 
 @dataclass(frozen=True)
@@ -161,11 +187,15 @@ class Recommended(Estimator):
             from ..calibration.from_log import calibrated_meta
 
             self.meta = calibrated_meta(self.meta, calibration)
-        cls, base = BLOCKS[self.blocks]
+        preset, base = BLOCKS[tuple(b for b in self.blocks if b != GYRO_SCALE)]
         fp = p.filter or base  # the filter applies the log's stated noise (fusion.noise)
+        scale = None
+        if GYRO_SCALE in self.blocks:  # the state carries what the per-radian noise spread
+            scale = resolve(self.meta, GyroScaleParams())
+            fp = fixed(fp, gyro_scale_var_per_rad=0.0)
         self.params = replace(p, filter=fp)
-        self.filter = cls(self.robot, self.meta, fp, landmarks)
-        self.variant = self.filter.name
+        self.filter = preset(self.robot, self.meta, fp, landmarks, scale=scale)
+        self.variant = self.filter.name + (f"+{GYRO_SCALE}" if scale else "")
         """The registered method whose blocks this configuration is (e.g. ``ekf_scale``),
         or the one it extends and the blocks it adds (:data:`NORTHSTAR_EKF`)."""
         self.delay_s = float(self.meta.get("calibration", {}).get("odometry_delay_s", 0.0))
@@ -184,7 +214,7 @@ class Recommended(Estimator):
 
             cal = self_calibration(log)
         lm = log.landmarks if landmarks is None else landmarks
-        blocks = choose_blocks(log.streams, lm is not None)
+        blocks = choose_blocks(log.streams, lm is not None, log.meta)
         from .noise import with_sample_rates
 
         return cls(log.robot, with_sample_rates(log), p, lm, blocks, cal)

@@ -135,6 +135,14 @@ SENSOR_KEYS: tuple[SensorKey, ...] = (
     SensorKey("bias_std_rad_s", "noise", "rad/s", "uncertainty of that bias", ("gyro",),
               (_EKF + "EKFParams.initial_bias_std_rad_s",
                "indoorloc.fusion.methods:Method2Params.yaw_bias_sigma_rad_s")),
+    SensorKey("scale_std", "noise", "-", "std of the gyro's scale-factor error B_s (Eq. 10): "
+              "the filter's heading variance per radian turned is its square, or, where the "
+              "log states it, the recommended filter carries it as a state (Eq. 11)",
+              ("gyro",), (_EKF + "EKFParams.gyro_scale_var_per_rad",
+                          _EKF + "GyroScaleParams.std")),
+    SensorKey("scale_corr_time_s", "noise", "s", "correlation time T_s of that error's "
+              "Gauss-Markov drift (Eq. 11)", ("gyro",),
+              (_EKF + "GyroScaleParams.time_constant_s",)),
     SensorKey("xy_std_m", "noise", "m", "std of a fix's x and y", ("beacon",),
               (_EKF + "BeaconNoise.xy_std_m",)),
     SensorKey("theta_std_rad", "noise", "rad", "std of a fix's heading", ("beacon",),

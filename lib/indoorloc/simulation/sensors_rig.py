@@ -48,6 +48,7 @@ __all__ = [
     "SensorRig",
     "build_sensor_models",
     "due_steps",
+    "gyro_noise",
 ]
 
 
@@ -515,6 +516,7 @@ class SensorRig:
                 "rate_hz": self.rates_hz["gyro"],
                 "mount": asdict(self.config.gyro_mount),
                 **_prefix(self.models.notes.get("gyro", {})),
+                **gyro_noise(getattr(self.models.gyro, "params", None)),
             }
         if "beacon" in self.channels:
             sensors["beacon"] = {
@@ -539,6 +541,33 @@ class SensorRig:
             **(meta_extra or {}),
         }
         return Log(meta=meta, streams=streams)
+
+
+def gyro_noise(params) -> dict:
+    """``{"noise": {...}}``: a simulated gyro's noise in the keys of ``[sensors.NAME.noise]``
+    (:data:`indoorloc.logs.sensors.SENSOR_KEYS`), which every estimator reads; empty for
+    a stand-in model without :class:`~indoorloc.sensors.gyro.GyroParams`.
+
+    The simulator knows its sensors exactly, so its logs say what they are: the white
+    rate noise, the turn-on bias and its spread (Eq. 9), the scale error's spread and
+    correlation time (Eq. 10-11). The wheels state none: their errors are the robot's
+    (tyre sizes, slip on the physics engine's floor), not the encoders', and the
+    filters estimate the wheels' scales. The Northstar's fixes carry their own
+    variances (``var_*`` columns), which win over any stated noise.
+    """
+    from ..sensors.gyro import GyroParams
+
+    if not isinstance(params, GyroParams):
+        return {}
+    return {
+        "noise": {
+            "noise_density_rad_s_rthz": params.noise_density_rad_s_rthz,
+            "bias_rad_s": params.bias_rad_s,
+            "bias_std_rad_s": params.bias_sigma_rad_s,
+            "scale_std": params.scale_error_sigma,
+            "scale_corr_time_s": params.scale_error_corr_time_s,
+        }
+    }
 
 
 def _prefix(params: dict) -> dict:
