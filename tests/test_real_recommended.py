@@ -22,9 +22,10 @@ def _log(name):
 
 def test_mrclam_meets_the_target_with_the_default():
     v = recommended_verdict(_log("mrclam-ds4-robot3"))
-    assert v["variant"] == "ekf_scale" and v["calibration"]["commands"]["pairs"] > 1000
-    assert v["ate_rmse_m"] <= 0.07  # measured 0.067
-    assert 2.0 <= v["nees_mean"] <= 4.5  # measured 3.15
+    assert v["variant"] == "ekf_scale+landmark_yaw"
+    assert v["calibration"]["commands"]["pairs"] > 1000
+    assert v["ate_rmse_m"] <= 0.07  # measured 0.0676
+    assert 2.0 <= v["nees_mean"] <= 4.5  # measured 3.14
     assert not v["divergence_spans_s"]
 
 

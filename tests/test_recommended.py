@@ -43,7 +43,7 @@ def test_blocks_follow_the_streams():
         "fix_thinning",
     )
     assert choose_blocks(fiducial, False) == ("odometry_scales", "range_scale", "fix_thinning")
-    assert choose_blocks(laser, True) == ("odometry_scales", "range_scale")
+    assert choose_blocks(laser, True) == ("odometry_scales", "range_scale", "landmark_yaw")
     assert choose_blocks(laser, False) == ()  # sightings without a map cannot be used
     assert choose_blocks({"wheels": ["t"], "gyro": ["t"]}, False) == ()
     # a gyro that states its scale error's spread adds the scale as a state
@@ -192,7 +192,7 @@ def test_held_out_log_stays_consistent_and_never_diverges():
         est = fusion.make(fusion.DEFAULT_METHOD, log)
         frame = fusion.localize(log, est)
         r = evaluate(log.ground_truth, frame)
-        assert est.variant == "ekf_scale"
+        assert est.variant == "ekf_scale+landmark_yaw"
         assert 1.5 <= r["nees_mean"] <= 6.0  # measured 4.1 and 4.2 on 300 s
         assert (frame["health"] == "ok").all() and not est.monitor.events
         assert r["max_error_m"] < 0.15

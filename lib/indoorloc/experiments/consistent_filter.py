@@ -260,6 +260,9 @@ POSTS = (
 HELD_OUT_VARIANTS = {
     "": "the base log: a laser 25 cm ahead of the axle, wheels 3 % long, no gyro",
     "many_sightings": "a 180 deg laser (5 m) seeing 5 to 10 of 16 posts in every scan",
+    "shared_scan_error": "as many_sightings, and half of each bearing's error variance "
+    "shared by every sighting of its scan (the scan's own yaw jitter); the stated std is "
+    "each bearing's total",
     "noise_half": "the laser's noise stated at half its true value",
     "noise_double": "the laser's noise stated at twice its true value",
     "clock_80ms": "the laser's readings stamped 80 ms after they were taken",
@@ -302,7 +305,7 @@ def held_out_log(
         landmark_period_s=0.2,
         landmark_mount=(mount_x_m, 0.0, true_yaw),
     )
-    if variant == "many_sightings":
+    if variant in ("many_sightings", "shared_scan_error"):
         cfg = replace(
             cfg, landmark_xy=POSTS, landmark_half_fov_rad=math.pi / 2, landmark_max_range_m=5.0
         )
@@ -343,11 +346,28 @@ def held_out_log(
     if variant == "wheel_gap":
         t = wheels["t"]
         wheels = wheels[(t <= 45.0) | (t >= 50.0)].reset_index(drop=True)
+    if variant == "shared_scan_error":  # re-draw each bearing's error: half own, half the scan's
+        obs = streams["landmark_obs"].copy()
+        rng = np.random.default_rng([seed, 1])
+        scans, scan = np.unique(obs["t"], return_inverse=True)
+        sd = w.landmark_bearing_std_rad / math.sqrt(2.0)
+        err = rng.normal(0.0, sd, len(obs)) + rng.normal(0.0, sd, len(scans))[scan]
+        truth = _true_bearings(log, obs, cfg.landmark_mount)
+        obs["bearing"] = np.remainder(truth + err + math.pi, 2 * math.pi) - math.pi
+        streams["landmark_obs"] = obs
     if variant == "clock_80ms":
         streams["landmark_obs"] = streams["landmark_obs"].assign(
             t=streams["landmark_obs"]["t"] + 0.08
         )
     return Log(meta, {**streams, "wheels": wheels})
+
+
+def _true_bearings(log: Log, obs: pd.DataFrame, mount) -> np.ndarray:
+    """The true bearing of each sighting in ``obs`` from the sensor at ``mount``."""
+    gt = log.ground_truth.set_index("t").loc[obs["t"]].to_numpy()
+    s = _sensor_poses(gt, mount)
+    lm = log.landmarks.set_index("landmark_id").loc[obs["landmark_id"]]
+    return np.arctan2(lm["y"].to_numpy() - s[:, 1], lm["x"].to_numpy() - s[:, 0]) - s[:, 2]
 
 
 def nees_study(n_runs: int = 30, seed: int = 0, config: MatchedConfig = STOPS) -> dict:

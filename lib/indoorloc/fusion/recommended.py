@@ -24,13 +24,18 @@ gets the same treatment as the book's:
        the frame's growing errors turned the heading: up to 1.2 % of distance at the
        end of experiment 2 over 8 seeds (NEES 13 on that seed); with all three, at most
        0.7 %.
-   ``odometry_scales`` + ``range_scale`` (+ ``fix_thinning`` for fiducial fixes)
+   ``odometry_scales`` + ``range_scale`` (+ ``landmark_yaw`` for sightings, +
+   ``fix_thinning`` for fiducial fixes)
        landmark sightings against a map, or fiducial fixes: the odometry's speed and
        turn scales and the landmark sensor's range scale as states (``ekf_scale``), with
        every absolute reading weighed as sharing its error with the next
        (``fix_var_factor`` 4, :data:`~indoorloc.fusion.ekf.SCALE_EKF_PARAMS`).
        Wheels are never calibrated perfectly and commands even less; the readings
-       observe the scales, so the filter need not be told them.
+       observe the scales, so the filter need not be told them. A sighting's bearing
+       also carries the sensor's yaw about the mount the log states (a mount measured
+       by hand, good to a few degrees): a state too (:data:`LANDMARK_EKF`). A mount
+       stated 2 deg off its true yaw made every bearing err alike and the filter
+       overconfident (NEES 10-11 on the held-out log; 3-4 with the state).
    none
        motion and gyro only: the EKF with its bias state.
    ``gyro_scale``, added to any of these
@@ -100,9 +105,17 @@ NORTHSTAR_EKF.name = "ekf_coloured_thinned+odometry_scales+beacon_geometry"  # n
 
 NORTHSTAR_BLOCKS = ("odometry_scales", "beacon_errors", "beacon_geometry", "fix_thinning")
 
+LANDMARK_EKF = Preset(
+    """``ekf_scale`` with the landmark sensor's yaw about its stated mount as a state:
+    the recommended filter for range-bearing sightings against a map.""",
+    params=SCALE_EKF_PARAMS,
+    blocks=("odometry_scales", "landmark_yaw"),
+)
+LANDMARK_EKF.name = "ekf_scale+landmark_yaw"  # not registered
+
 BLOCKS = {
     NORTHSTAR_BLOCKS: (NORTHSTAR_EKF, THINNED_FIX_PARAMS),
-    ("odometry_scales", "range_scale"): (ScaleEKF, SCALE_EKF_PARAMS),
+    ("odometry_scales", "range_scale", "landmark_yaw"): (LANDMARK_EKF, SCALE_EKF_PARAMS),
     ("odometry_scales", "range_scale", "fix_thinning"): (
         ScaleEKF,
         replace(SCALE_EKF_PARAMS, min_fix_travel_m=THINNED_FIX_PARAMS.min_fix_travel_m),
@@ -137,7 +150,7 @@ def choose_blocks(streams: dict, has_map: bool, meta: dict | None = None) -> tup
     elif beacon is not None:
         blocks = ("odometry_scales", "range_scale", "fix_thinning")
     elif "landmark_obs" in streams and has_map:
-        blocks = ("odometry_scales", "range_scale")
+        blocks = ("odometry_scales", "range_scale", "landmark_yaw")
     else:
         blocks = ()
     if "gyro" in streams and "scale_std" in stated_noise(meta, "gyro"):

@@ -45,6 +45,8 @@ __all__ = [
     "EKFParams",
     "GyroScale",
     "GyroScaleParams",
+    "LandmarkYaw",
+    "LandmarkYawParams",
     "OdometryScaleParams",
     "OdometryScales",
     "StateBlock",
@@ -199,6 +201,15 @@ class OdometryScaleParams:
 
 
 @dataclass(frozen=True)
+class LandmarkYawParams:
+    """Prior of the ``landmark_yaw`` block (:class:`LandmarkYaw`)."""
+
+    std: float = math.radians(3.0)
+    """Std of the landmark sensor's true yaw about the mount meta.toml states: a mount
+    measured by hand (a square and a tape) is good to a few degrees."""
+
+
+@dataclass(frozen=True)
 class BeaconGeometryParams:
     """Prior of the ``beacon_geometry`` block (:class:`BeaconGeometry`, Eq. B1-B2): how
     well the ceiling's height at each spot is known, and the installation's geometry.
@@ -345,6 +356,24 @@ class OdometryScales(StateBlock):
         return (k * r, bearing), H
 
 
+class LandmarkYaw(StateBlock):
+    """The landmark sensor's yaw error ``d`` about its stated mount: every bearing reads
+    ``bearing - d``. A constant of the installation (no process noise); the map's
+    landmarks observe it, as the beacon's heading offset observes the detector's yaw.
+    """
+
+    name, size = "landmark_yaw", 1
+
+    def prior(self, est, x, P):
+        P[self.index, self.index] = self.params.std**2
+
+    def landmark(self, x, pred, H, landmark_xy):
+        (r, bearing), d = pred, x[self.index]
+        H = H.copy()
+        H[1, self.index] = -1.0
+        return (r, _wrap(bearing - d)), H
+
+
 class BeaconError(StateBlock):
     """Six beacon-error states: slow errors (ex, ey, etheta) and offsets (ox, oy, otheta).
 
@@ -471,6 +500,7 @@ class BeaconGeometry(StateBlock):
 BLOCKS = {
     "gyro_scale": (GyroScale, GyroScaleParams),
     "odometry_scales": (OdometryScales, OdometryScaleParams),
+    "landmark_yaw": (LandmarkYaw, LandmarkYawParams),
     "beacon_error": (BeaconError, BeaconErrorParams),
     "beacon_geometry": (BeaconGeometry, BeaconGeometryParams),
 }
