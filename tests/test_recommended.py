@@ -13,7 +13,12 @@ from scipy.stats import chi2
 
 from indoorloc import fusion
 from indoorloc.evaluation import evaluate
-from indoorloc.experiments.consistent_filter import STOPS, held_out_log, matched_log
+from indoorloc.experiments.consistent_filter import (
+    HELD_OUT_VARIANTS,
+    STOPS,
+    held_out_log,
+    matched_log,
+)
 from indoorloc.fusion.ekf import SCALE_EKF_PARAMS, EKFParams
 from indoorloc.fusion.health import HealthMonitor, HealthParams, inflate_pose
 from indoorloc.fusion.noise import with_sample_rates
@@ -185,17 +190,49 @@ def test_the_odometry_delay_equals_replaying_the_shifted_log():
         np.testing.assert_allclose(both[f"{c}_a"], both[f"{c}_b"], rtol=1e-12, atol=1e-15)
 
 
-def test_held_out_log_stays_consistent_and_never_diverges():
-    # a laser ahead of the axle, no gyro, wheels noisier and 3 % long: unlike the samples
+STATED_RIGHT = ("", "many_sightings", "shared_scan_error", "wheel_gap", "mount_yaw")
+"""The unseen logs whose stated noise is the truth: there the default must be consistent."""
+
+MEASURED = {  # mean NEES on 200 s, seeds 0 and 1
+    "": (3.74, 3.01), "many_sightings": (3.83, 4.28), "shared_scan_error": (4.15, 4.50),
+    "wheel_gap": (4.44, 4.44), "mount_yaw": (3.76, 3.06), "noise_half": (4.59, 4.10),
+    "noise_double": (3.33, 2.65), "clock_80ms": (6.02, 5.36), "commands": (0.63, 0.63),
+}  # fmt: skip
+
+
+@pytest.mark.parametrize("variant", list(HELD_OUT_VARIANTS))
+def test_unseen_logs_stay_consistent_and_never_diverge(variant):
+    # a laser ahead of the axle, no gyro, wheels noisier and 3 % long, and one thing a new
+    # user's log may differ by (HELD_OUT_VARIANTS); nothing is tuned to any of them
     for seed in (0, 1):
-        log = held_out_log(seed, duration_s=200.0)
+        log = held_out_log(seed, duration_s=200.0, variant=variant)
         est = fusion.make(fusion.DEFAULT_METHOD, log)
         frame = fusion.localize(log, est)
         r = evaluate(log.ground_truth, frame)
         assert est.variant == "ekf_scale+landmark_yaw"
-        assert 1.5 <= r["nees_mean"] <= 6.0  # measured 4.1 and 4.2 on 300 s
         assert (frame["health"] == "ok").all() and not est.monitor.events
-        assert r["max_error_m"] < 0.15
+        assert r["max_error_m"] < 0.15  # measured 5-11 cm
+        if variant in STATED_RIGHT:
+            assert 1.5 <= r["nees_mean"] <= 6.0, MEASURED[variant]
+        else:
+            # noise stated 2x off, an unstated 80 ms clock offset: never far overconfident;
+            # commands as good as the wheels here, weighed as commands: cautious (0.6)
+            assert r["nees_mean"] <= 8.0, MEASURED[variant]
+
+
+def test_unseen_log_variants_differ_as_described():
+    base = held_out_log(0, duration_s=30.0)
+    many = held_out_log(0, duration_s=30.0, variant="many_sightings")
+    per_scan = many.landmark_obs.groupby("t").size()
+    assert 5.0 <= per_scan.mean() <= 10.0 and base.landmark_obs.groupby("t").size().mean() < 3
+    gap = held_out_log(0, duration_s=60.0, variant="wheel_gap").wheels["t"].diff().max()
+    assert gap == pytest.approx(5.0, abs=0.05)
+    cmd = held_out_log(0, duration_s=30.0, variant="commands")
+    assert "wheels" not in cmd.streams and cmd.meta["source"]["odometry_is_commands"]
+    late = held_out_log(0, duration_s=30.0, variant="clock_80ms")
+    np.testing.assert_allclose(late.landmark_obs["t"], base.landmark_obs["t"] + 0.08)
+    with pytest.raises(ValueError, match="no variant"):
+        held_out_log(0, variant="sonar")
 
 
 @pytest.mark.parametrize("to", [(1.2, -0.3, math.pi), (1.5, 1.0, 0.5)])
