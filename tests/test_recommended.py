@@ -321,3 +321,19 @@ def test_recommended_with_params_given_uses_them_exactly():
     assert math.isclose(
         est.params.filter.landmark_range_std_m, SCALE_EKF_PARAMS.landmark_range_std_m
     )
+
+
+def test_param_reaches_the_block_settings_and_wins_over_the_stated_scale():
+    log = matched_log(np.random.default_rng(0), replace(STOPS, duration_s=5.0))
+    noise = {"scale_std": 0.005, "scale_corr_time_s": 300.0}
+    log = Log({**log.meta, "sensors": {**log.meta["sensors"], "gyro": {"noise": noise}}},
+              log.streams)  # fmt: skip
+    est = fusion.make(fusion.DEFAULT_METHOD, log)
+    p = override(est.params, ["white_frac=0.3", "gyro_scale.std=0.01", "corr_length_m=2"])
+    f = fusion.make(fusion.DEFAULT_METHOD, log, params=p).filter
+    assert f._block["beacon_error"].params.white_frac == 0.3
+    assert f._block["beacon_error"].params.corr_length_m == 2.0
+    assert f._block["gyro_scale"].params.std == 0.01  # --param over the stated 0.005
+    assert f._block["gyro_scale"].params.time_constant_s == 300.0  # the stated one
+    with pytest.raises(ValueError, match="ambiguous"):
+        override(est.params, ["std=0.01"])

@@ -2,7 +2,8 @@
 
 A key names a field of the dataclass (``fix_var_factor``), a field of a nested one by
 its dotted path (``beacon.xy_std_m``, ``health.window_n``), or a nested field by its
-own name when that name is unique (``window_n``). The value is parsed by the field's
+own name, or the end of its path, when that is unique (``window_n``,
+``gyro_scale.std``). The value is parsed by the field's
 annotated type (bool, int, float, str, or None for an optional field). An unknown key
 is a one-line error with the closest names.
 
@@ -69,7 +70,7 @@ def _convert(key: str, value: str, kind):
 def _resolve(key: str, names: dict[str, type]) -> str:
     if key in names:
         return key
-    tail = [n for n in names if n.rsplit(".", 1)[-1] == key]
+    tail = [n for n in names if n.endswith("." + key)]  # a unique trailing path
     if len(tail) == 1:
         return tail[0]
     if len(tail) > 1:

@@ -74,8 +74,12 @@ from .ekf import (
     EKF,
     SCALE_EKF_PARAMS,
     THINNED_FIX_PARAMS,
+    BeaconErrorParams,
+    BeaconGeometryParams,
     EKFParams,
     GyroScaleParams,
+    LandmarkYawParams,
+    OdometryScaleParams,
     Preset,
     ScaleEKF,
 )
@@ -86,6 +90,7 @@ from .params import fixed
 __all__ = [
     "BLOCKS",
     "DEFAULT_METHOD",
+    "BlockSettings",
     "Recommended",
     "RecommendedParams",
     "choose_blocks",
@@ -159,12 +164,28 @@ def choose_blocks(streams: dict, has_map: bool, meta: dict | None = None) -> tup
 
 
 @dataclass(frozen=True)
+class BlockSettings:
+    """The settings of every state block the recommended filter may carry (those its
+    blocks use are read; ``--param white_frac=0.3``, ``--param gyro_scale.std=0.01``)."""
+
+    odometry_scales: OdometryScaleParams = field(default_factory=OdometryScaleParams)
+    landmark_yaw: LandmarkYawParams = field(default_factory=LandmarkYawParams)
+    beacon_error: BeaconErrorParams = field(default_factory=BeaconErrorParams)
+    beacon_geometry: BeaconGeometryParams = field(default_factory=BeaconGeometryParams)
+    gyro_scale: GyroScaleParams = field(default_factory=GyroScaleParams)
+    """Its ``std`` and ``time_constant_s`` are the gyro's stated ``scale_std`` and
+    ``scale_corr_time_s`` where the log states them (a ``--param`` wins over both)."""
+
+
+@dataclass(frozen=True)
 class RecommendedParams:
-    """Settings of :class:`Recommended` (``--param`` keys: these and the filter's)."""
+    """Settings of :class:`Recommended` (``--param`` keys: these, the filter's and the
+    blocks')."""
 
     filter: EKFParams | None = None
     """The EKF's settings; None: those of the chosen blocks (:data:`BLOCKS`) with the
     log's stated noise."""
+    blocks: BlockSettings = field(default_factory=BlockSettings)
     health: HealthParams = field(default_factory=HealthParams)
     self_calibrate: bool = True
     """Calibrate from the log what its ``[calibration]`` does not state."""
@@ -202,13 +223,17 @@ class Recommended(Estimator):
             self.meta = calibrated_meta(self.meta, calibration)
         preset, base = BLOCKS[tuple(b for b in self.blocks if b != GYRO_SCALE)]
         fp = p.filter or base  # the filter applies the log's stated noise (fusion.noise)
-        scale = None
+        names = list(preset.blocks)
         if GYRO_SCALE in self.blocks:  # the state carries what the per-radian noise spread
-            scale = resolve(self.meta, GyroScaleParams())
+            names.append(GYRO_SCALE)
             fp = fixed(fp, gyro_scale_var_per_rad=0.0)
+        settings = {n: getattr(p.blocks, n) for n in names}
+        if GYRO_SCALE in settings:  # the gyro's stated scale error; --param over it
+            settings[GYRO_SCALE] = resolve(self.meta, settings[GYRO_SCALE])
         self.params = replace(p, filter=fp)
-        self.filter = preset(self.robot, self.meta, fp, landmarks, scale=scale)
-        self.variant = self.filter.name + (f"+{GYRO_SCALE}" if scale else "")
+        self.filter = EKF(self.robot, self.meta, fp, landmarks, blocks=tuple(settings.values()))
+        self.filter.name = preset.name
+        self.variant = preset.name + (f"+{GYRO_SCALE}" if GYRO_SCALE in settings else "")
         """The registered method whose blocks this configuration is (e.g. ``ekf_scale``),
         or the one it extends and the blocks it adds (:data:`NORTHSTAR_EKF`)."""
         self.delay_s = float(self.meta.get("calibration", {}).get("odometry_delay_s", 0.0))

@@ -38,7 +38,8 @@ gyro's scale error (``gyro_scale``), the odometry's scales and the camera's rang
 (``odometry_scales``), Northstar's slowly varying errors and its frame's offsets
 (``beacon_error``, which also carries an unknown mounting yaw, the in-filter
 alternative to :func:`calibrate_mount_yaw`), the errors of Northstar's frame that grow
-with distance from the projector (``beacon_geometry``: the spots' misjudged heights);
+with distance from the projector (``beacon_geometry``: the spots' misjudged heights),
+the landmark sensor's yaw about its stated mount (``landmark_yaw``);
 :attr:`EKFParams.min_fix_travel_m` spaces the fixes applied by wheel travel, for fixes
 whose errors are shared from one to the next. The registered methods are presets of the one filter
 (:mod:`~indoorloc.fusion.ekf.presets`): ``ekf``, ``ekf_filterpy``, ``ekf_coloured``,
@@ -85,6 +86,7 @@ from .options import (
     BeaconGeometryParams,
     EKFParams,
     GyroScaleParams,
+    LandmarkYawParams,
     OdometryScaleParams,
     StateBlock,
 )
@@ -102,6 +104,7 @@ __all__ = [
     "EKFParams",
     "FilterpyEKF",
     "GyroScaleParams",
+    "LandmarkYawParams",
     "OdometryScaleParams",
     "Preset",
     "ScaleEKF",

@@ -11,6 +11,8 @@ Kirubarajan 2001, Sec. 8.3). A filter is configured by naming its blocks,
     the gyro's scale-factor error of thesis Eq. 10, a Gauss-Markov state (Eq. 11);
 ``odometry_scales`` (:class:`OdometryScaleParams`, 3 states)
     the odometry's speed and yaw-rate scales and the landmark sensor's range scale;
+``landmark_yaw`` (:class:`LandmarkYawParams`, 1 state)
+    the landmark sensor's yaw about the mount the log states;
 ``beacon_error`` (:class:`BeaconErrorParams`, 6 states)
     Northstar's slowly varying errors and its frame's constant offsets;
 ``beacon_geometry`` (:class:`BeaconGeometryParams`, 2 states)
