@@ -13,7 +13,12 @@ from scipy.stats import chi2
 
 from indoorloc import fusion
 from indoorloc.evaluation import evaluate
-from indoorloc.experiments.consistent_filter import STOPS, held_out_log, matched_log
+from indoorloc.experiments.consistent_filter import (
+    HELD_OUT_VARIANTS,
+    STOPS,
+    held_out_log,
+    matched_log,
+)
 from indoorloc.fusion.ekf import SCALE_EKF_PARAMS, EKFParams
 from indoorloc.fusion.health import HealthMonitor, HealthParams, inflate_pose
 from indoorloc.fusion.noise import with_sample_rates
@@ -43,9 +48,35 @@ def test_blocks_follow_the_streams():
         "fix_thinning",
     )
     assert choose_blocks(fiducial, False) == ("odometry_scales", "range_scale", "fix_thinning")
-    assert choose_blocks(laser, True) == ("odometry_scales", "range_scale")
+    assert choose_blocks(laser, True) == ("odometry_scales", "range_scale", "landmark_yaw")
     assert choose_blocks(laser, False) == ()  # sightings without a map cannot be used
     assert choose_blocks({"wheels": ["t"], "gyro": ["t"]}, False) == ()
+    # a gyro that states its scale error's spread adds the scale as a state
+    meta = {"sensors": {"gyro": {"noise": {"scale_std": 0.005}}}}
+    assert choose_blocks({"wheels": ["t"], "gyro": ["t"]}, False, meta) == ("gyro_scale",)
+    assert choose_blocks(northstar | {"gyro": ["t"]}, False, meta)[-1] == "gyro_scale"
+    assert choose_blocks(northstar, False, meta) == choose_blocks(northstar, False)  # no gyro
+
+
+def test_stated_gyro_scale_becomes_the_scale_state_and_param_still_wins():
+    log = matched_log(np.random.default_rng(0), replace(STOPS, duration_s=5.0))
+    noise = {"scale_std": 0.005, "scale_corr_time_s": 300.0}
+    log = Log({**log.meta, "sensors": {**log.meta["sensors"], "gyro": {"noise": noise}}},
+              log.streams)  # fmt: skip
+    plain = fusion.make("ekf", log)  # no scale state: the spread per radian turned
+    assert plain.params.gyro_scale_var_per_rad == pytest.approx(0.005**2)
+    est = fusion.make(fusion.DEFAULT_METHOD, log)
+    assert est.variant.endswith("+gyro_scale")
+    block = est.filter._block["gyro_scale"]
+    assert (block.params.std, block.params.time_constant_s) == (0.005, 300.0)
+    assert est.filter.params.gyro_scale_var_per_rad == 0.0  # the state carries it
+    est.start(0.0, (0.0, 0.0, 0.0))
+    assert est.filter.P[block.index, block.index] == pytest.approx(0.005**2)
+    mine = override(est.params, ["gyro_scale_var_per_rad=3e-5"])
+    assert (
+        fusion.make(fusion.DEFAULT_METHOD, log, params=mine).filter.params.gyro_scale_var_per_rad
+        == 3e-5
+    )
 
 
 def test_param_overrides_are_typed_and_unknown_keys_named():
@@ -74,6 +105,25 @@ def test_param_wins_over_the_logs_stated_noise():
         assert mine.landmark_bearing_std_rad == 0.2 and mine.gate_prob == 0.99
         # what --param leaves alone is still what the log states
         assert mine.landmark_range_std_m == noise["range_std_m"]
+
+
+def test_param_beacon_noise_reaches_the_beacon_error_block():
+    # a Northstar-type log without var_* columns: the coloured-noise block splits the
+    # fix's variance into its slow and white parts; --param must set the variance split
+    log = matched_log(np.random.default_rng(0), replace(STOPS, duration_s=5.0))
+    assert "var_x" not in log.beacon
+    est = fusion.make(fusion.DEFAULT_METHOD, log)
+    p = override(est.params, ["xy_std_m=0.3", "theta_std_rad=0.2"])
+    mine = fusion.make(fusion.DEFAULT_METHOD, log, params=p)
+    mine.start(0.0, (0.0, 0.0, 0.0))
+    f = mine.filter
+    block = f._block["beacon_error"]
+    i, white = block.index, block.params.white_frac
+    assert f.P[i, i] == pytest.approx((1.0 - white) * 0.3**2)  # the slow part's prior
+    assert f.P[i + 2, i + 2] == pytest.approx((1.0 - white) * 0.2**2)
+    d = block.before_beacon(f, {"x": 0.0, "y": 0.0, "theta": 0.0})  # the white part: R
+    assert d["var_x"] == pytest.approx(white * 0.3**2)
+    assert d["var_theta"] == pytest.approx(white * 0.2**2)
 
 
 def test_monitor_stays_quiet_on_consistent_innovations_and_fires_on_large_ones():
@@ -140,17 +190,49 @@ def test_the_odometry_delay_equals_replaying_the_shifted_log():
         np.testing.assert_allclose(both[f"{c}_a"], both[f"{c}_b"], rtol=1e-12, atol=1e-15)
 
 
-def test_held_out_log_stays_consistent_and_never_diverges():
-    # a laser ahead of the axle, no gyro, wheels noisier and 3 % long: unlike the samples
+STATED_RIGHT = ("", "many_sightings", "shared_scan_error", "wheel_gap", "mount_yaw")
+"""The unseen logs whose stated noise is the truth: there the default must be consistent."""
+
+MEASURED = {  # mean NEES on 200 s, seeds 0 and 1
+    "": (3.74, 3.01), "many_sightings": (3.83, 4.28), "shared_scan_error": (4.15, 4.50),
+    "wheel_gap": (4.44, 4.44), "mount_yaw": (3.76, 3.06), "noise_half": (4.59, 4.10),
+    "noise_double": (3.33, 2.65), "clock_80ms": (6.02, 5.36), "commands": (0.63, 0.63),
+}  # fmt: skip
+
+
+@pytest.mark.parametrize("variant", list(HELD_OUT_VARIANTS))
+def test_unseen_logs_stay_consistent_and_never_diverge(variant):
+    # a laser ahead of the axle, no gyro, wheels noisier and 3 % long, and one thing a new
+    # user's log may differ by (HELD_OUT_VARIANTS); nothing is tuned to any of them
     for seed in (0, 1):
-        log = held_out_log(seed, duration_s=200.0)
+        log = held_out_log(seed, duration_s=200.0, variant=variant)
         est = fusion.make(fusion.DEFAULT_METHOD, log)
         frame = fusion.localize(log, est)
         r = evaluate(log.ground_truth, frame)
-        assert est.variant == "ekf_scale"
-        assert 1.5 <= r["nees_mean"] <= 6.0  # measured 4.1 and 4.2 on 300 s
+        assert est.variant == "ekf_scale+landmark_yaw"
         assert (frame["health"] == "ok").all() and not est.monitor.events
-        assert r["max_error_m"] < 0.15
+        assert r["max_error_m"] < 0.15  # measured 5-11 cm
+        if variant in STATED_RIGHT:
+            assert 1.5 <= r["nees_mean"] <= 6.0, MEASURED[variant]
+        else:
+            # noise stated 2x off, an unstated 80 ms clock offset: never far overconfident;
+            # commands as good as the wheels here, weighed as commands: cautious (0.6)
+            assert r["nees_mean"] <= 8.0, MEASURED[variant]
+
+
+def test_unseen_log_variants_differ_as_described():
+    base = held_out_log(0, duration_s=30.0)
+    many = held_out_log(0, duration_s=30.0, variant="many_sightings")
+    per_scan = many.landmark_obs.groupby("t").size()
+    assert 5.0 <= per_scan.mean() <= 10.0 and base.landmark_obs.groupby("t").size().mean() < 3
+    gap = held_out_log(0, duration_s=60.0, variant="wheel_gap").wheels["t"].diff().max()
+    assert gap == pytest.approx(5.0, abs=0.05)
+    cmd = held_out_log(0, duration_s=30.0, variant="commands")
+    assert "wheels" not in cmd.streams and cmd.meta["source"]["odometry_is_commands"]
+    late = held_out_log(0, duration_s=30.0, variant="clock_80ms")
+    np.testing.assert_allclose(late.landmark_obs["t"], base.landmark_obs["t"] + 0.08)
+    with pytest.raises(ValueError, match="no variant"):
+        held_out_log(0, variant="sonar")
 
 
 @pytest.mark.parametrize("to", [(1.2, -0.3, math.pi), (1.5, 1.0, 0.5)])
@@ -192,7 +274,7 @@ def experiment2_runs():
 
 @pytest.mark.slow
 def test_simulated_experiment2_ends_within_1pct_of_distance_on_8_seeds(experiment2_runs):
-    # Eq. 27 at the end of each run, every seed (measured 0.14-0.66 %)
+    # Eq. 27 at the end of each run, every seed (measured 0.17-0.82 %)
     assert max(final for final, _, _ in experiment2_runs) <= 1.0
     # the wheels' size error (the lab robot's tyres are 4.5 % small) is in the scale state
     k_v = [f.odometry_scales[0] for _, _, f in experiment2_runs]
@@ -201,15 +283,14 @@ def test_simulated_experiment2_ends_within_1pct_of_distance_on_8_seeds(experimen
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(
-    strict=True,
-    reason="issue 16 target not met yet: mean NEES over the 8 seeds 1.47 (0.75-3.15), "
-    "under 1.5: the filter is cautious there, its stated uncertainties above the "
-    "simulator's (a 1 % gyro scale per radian turned against the simulated gyro's 0.5 %; "
-    "the start pose to 2 cm and 1 deg, the simulated run starting on it exactly)",
-)
 def test_simulated_experiment2_is_consistent_on_8_seeds(experiment2_runs):
+    # the simulated log states its gyro (noise, bias, scale spread and drift): the
+    # filter told the truth carries the scale as a state; measured 2.04 (0.93-4.35).
+    # The start pose is stated to 2 cm and 1 deg, the run starting on it exactly: that
+    # keeps x and y below 1 (0.1-0.9), the heading is near it (0.4-3.8)
     assert 1.5 <= np.mean([nees for _, nees, _ in experiment2_runs]) <= 6.0
+    assert all(f.name.startswith("ekf_coloured_thinned") for _, _, f in experiment2_runs)
+    assert all("gyro_scale" in f._block for _, _, f in experiment2_runs)
 
 
 def test_localize_without_method_runs_the_default(tmp_path, cli):
@@ -240,3 +321,19 @@ def test_recommended_with_params_given_uses_them_exactly():
     assert math.isclose(
         est.params.filter.landmark_range_std_m, SCALE_EKF_PARAMS.landmark_range_std_m
     )
+
+
+def test_param_reaches_the_block_settings_and_wins_over_the_stated_scale():
+    log = matched_log(np.random.default_rng(0), replace(STOPS, duration_s=5.0))
+    noise = {"scale_std": 0.005, "scale_corr_time_s": 300.0}
+    log = Log({**log.meta, "sensors": {**log.meta["sensors"], "gyro": {"noise": noise}}},
+              log.streams)  # fmt: skip
+    est = fusion.make(fusion.DEFAULT_METHOD, log)
+    p = override(est.params, ["white_frac=0.3", "gyro_scale.std=0.01", "corr_length_m=2"])
+    f = fusion.make(fusion.DEFAULT_METHOD, log, params=p).filter
+    assert f._block["beacon_error"].params.white_frac == 0.3
+    assert f._block["beacon_error"].params.corr_length_m == 2.0
+    assert f._block["gyro_scale"].params.std == 0.01  # --param over the stated 0.005
+    assert f._block["gyro_scale"].params.time_constant_s == 300.0  # the stated one
+    with pytest.raises(ValueError, match="ambiguous"):
+        override(est.params, ["std=0.01"])

@@ -2,7 +2,8 @@
 
 A key names a field of the dataclass (``fix_var_factor``), a field of a nested one by
 its dotted path (``beacon.xy_std_m``, ``health.window_n``), or a nested field by its
-own name when that name is unique (``window_n``). The value is parsed by the field's
+own name, or the end of its path, when that is unique (``window_n``,
+``gyro_scale.std``). The value is parsed by the field's
 annotated type (bool, int, float, str, or None for an optional field). An unknown key
 is a one-line error with the closest names.
 
@@ -18,7 +19,7 @@ import types
 import typing
 from dataclasses import fields, is_dataclass, replace
 
-__all__ = ["given", "keep_given", "leaf_fields", "override", "parse_assignment"]
+__all__ = ["fixed", "given", "keep_given", "leaf_fields", "override", "parse_assignment"]
 
 _GIVEN = "_given_by_param"
 """Attribute of a settings object holding the dotted names :func:`override` set."""
@@ -69,7 +70,7 @@ def _convert(key: str, value: str, kind):
 def _resolve(key: str, names: dict[str, type]) -> str:
     if key in names:
         return key
-    tail = [n for n in names if n.rsplit(".", 1)[-1] == key]
+    tail = [n for n in names if n.endswith("." + key)]  # a unique trailing path
     if len(tail) == 1:
         return tail[0]
     if len(tail) > 1:
@@ -121,6 +122,18 @@ def keep_given(source, params):
         params = _set(params, name.split("."), _get(source, name))
     _mark(params, names)
     return params
+
+
+def fixed(params, **changes):
+    """``params`` with ``changes`` applied and marked as given, so that a log's stated
+    noise does not replace them (:func:`keep_given`): for a setting that a
+    configuration fixes (a noise term that a state block carries instead); one the
+    person set (:func:`given`) is left as it is."""
+    keep = given(params)
+    changes = {k: v for k, v in changes.items() if k not in keep}
+    out = replace(params, **changes)
+    _mark(out, frozenset(keep | set(changes)))
+    return out
 
 
 def override(params, assignments: list[str]):

@@ -24,15 +24,27 @@ gets the same treatment as the book's:
        the frame's growing errors turned the heading: up to 1.2 % of distance at the
        end of experiment 2 over 8 seeds (NEES 13 on that seed); with all three, at most
        0.7 %.
-   ``odometry_scales`` + ``range_scale`` (+ ``fix_thinning`` for fiducial fixes)
+   ``odometry_scales`` + ``range_scale`` (+ ``landmark_yaw`` for sightings, +
+   ``fix_thinning`` for fiducial fixes)
        landmark sightings against a map, or fiducial fixes: the odometry's speed and
        turn scales and the landmark sensor's range scale as states (``ekf_scale``), with
        every absolute reading weighed as sharing its error with the next
        (``fix_var_factor`` 4, :data:`~indoorloc.fusion.ekf.SCALE_EKF_PARAMS`).
        Wheels are never calibrated perfectly and commands even less; the readings
-       observe the scales, so the filter need not be told them.
+       observe the scales, so the filter need not be told them. A sighting's bearing
+       also carries the sensor's yaw about the mount the log states (a mount measured
+       by hand, good to a few degrees): a state too (:data:`LANDMARK_EKF`). A mount
+       stated 2 deg off its true yaw made every bearing err alike and the filter
+       overconfident (NEES 10-11 on the held-out log; 3-4 with the state).
    none
        motion and gyro only: the EKF with its bias state.
+   ``gyro_scale``, added to any of these
+       a gyro whose log states its scale-factor spread (``scale_std``, and
+       ``scale_corr_time_s``): the scale error as a Gauss-Markov state (Eq. 10-11) in
+       place of the plain filter's heading noise per radian turned. A slowly drifting
+       scale turns every turn of a run alike; the random walk per radian takes them as
+       independent, and on simulated experiment 2 told the simulated gyro's true 0.5 %
+       it left the heading overconfident (heading NEES up to 9.6 on a seed).
 3. **Stated noise** (``[sensors.NAME.noise]``, keys with units) replaces the filter's
    defaults, as in every estimator (:func:`indoorloc.fusion.noise.resolve`).
 4. **No silent failure** (:mod:`indoorloc.fusion.health`): each absolute stream's
@@ -56,20 +68,29 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from ..logs import Log, Message
+from ..logs.sensors import stated_noise
 from .base import Estimator, register_method
 from .ekf import (
     EKF,
     SCALE_EKF_PARAMS,
     THINNED_FIX_PARAMS,
+    BeaconErrorParams,
+    BeaconGeometryParams,
     EKFParams,
+    GyroScaleParams,
+    LandmarkYawParams,
+    OdometryScaleParams,
     Preset,
     ScaleEKF,
 )
 from .health import HEALTH_CODES, HealthMonitor, HealthParams, inflate_pose
+from .noise import resolve
+from .params import fixed
 
 __all__ = [
     "BLOCKS",
     "DEFAULT_METHOD",
+    "BlockSettings",
     "Recommended",
     "RecommendedParams",
     "choose_blocks",
@@ -89,43 +110,82 @@ NORTHSTAR_EKF.name = "ekf_coloured_thinned+odometry_scales+beacon_geometry"  # n
 
 NORTHSTAR_BLOCKS = ("odometry_scales", "beacon_errors", "beacon_geometry", "fix_thinning")
 
+LANDMARK_EKF = Preset(
+    """``ekf_scale`` with the landmark sensor's yaw about its stated mount as a state:
+    the recommended filter for range-bearing sightings against a map.""",
+    params=SCALE_EKF_PARAMS,
+    blocks=("odometry_scales", "landmark_yaw"),
+)
+LANDMARK_EKF.name = "ekf_scale+landmark_yaw"  # not registered
+
 BLOCKS = {
     NORTHSTAR_BLOCKS: (NORTHSTAR_EKF, THINNED_FIX_PARAMS),
-    ("odometry_scales", "range_scale"): (ScaleEKF, SCALE_EKF_PARAMS),
+    ("odometry_scales", "range_scale", "landmark_yaw"): (LANDMARK_EKF, SCALE_EKF_PARAMS),
     ("odometry_scales", "range_scale", "fix_thinning"): (
         ScaleEKF,
         replace(SCALE_EKF_PARAMS, min_fix_travel_m=THINNED_FIX_PARAMS.min_fix_travel_m),
     ),
-    (): (EKF, EKFParams()),
+    (): (
+        Preset("The EKF with its bias state (motion and gyro only).", params=EKFParams()),
+        EKFParams(),
+    ),
 }
-"""State blocks -> the filter class that carries them and its settings."""
+"""State blocks (but ``gyro_scale``, which any of them may add) -> the preset of the EKF
+that carries them and its settings."""
+BLOCKS[()][0].name = "ekf"
+
+GYRO_SCALE = "gyro_scale"
+"""The block a gyro whose scale-factor spread is stated adds (:func:`choose_blocks`)."""
 
 FIDUCIAL_COLUMNS = ("beacon_id",)
 """A beacon fix naming the marker it came from is a fiducial fix, not Northstar's."""
 
 
-def choose_blocks(streams: dict, has_map: bool) -> tuple[str, ...]:
+def choose_blocks(streams: dict, has_map: bool, meta: dict | None = None) -> tuple[str, ...]:
     """The state blocks for a log holding ``streams`` (name -> frame, or name -> columns).
 
-    ``has_map``: the log has ``landmarks.csv`` for its ``landmark_obs``.
+    ``has_map``: the log has ``landmarks.csv`` for its ``landmark_obs``. ``meta``: with a
+    gyro whose ``[sensors.NAME.noise] scale_std`` is stated, ``gyro_scale`` is added: a
+    scale error that drifts slowly (Eq. 11) turns every turn alike, which a random walk
+    per radian (the plain filter's ``gyro_scale_var_per_rad``) takes as independent.
     """
     beacon = streams.get("beacon")
     if beacon is not None and not any(c in beacon for c in FIDUCIAL_COLUMNS):
-        return NORTHSTAR_BLOCKS
-    if beacon is not None:
-        return ("odometry_scales", "range_scale", "fix_thinning")
-    if "landmark_obs" in streams and has_map:
-        return ("odometry_scales", "range_scale")
-    return ()
+        blocks = NORTHSTAR_BLOCKS
+    elif beacon is not None:
+        blocks = ("odometry_scales", "range_scale", "fix_thinning")
+    elif "landmark_obs" in streams and has_map:
+        blocks = ("odometry_scales", "range_scale", "landmark_yaw")
+    else:
+        blocks = ()
+    if "gyro" in streams and "scale_std" in stated_noise(meta, "gyro"):
+        blocks = (*blocks, GYRO_SCALE)
+    return blocks
+
+
+@dataclass(frozen=True)
+class BlockSettings:
+    """The settings of every state block the recommended filter may carry (those its
+    blocks use are read; ``--param white_frac=0.3``, ``--param gyro_scale.std=0.01``)."""
+
+    odometry_scales: OdometryScaleParams = field(default_factory=OdometryScaleParams)
+    landmark_yaw: LandmarkYawParams = field(default_factory=LandmarkYawParams)
+    beacon_error: BeaconErrorParams = field(default_factory=BeaconErrorParams)
+    beacon_geometry: BeaconGeometryParams = field(default_factory=BeaconGeometryParams)
+    gyro_scale: GyroScaleParams = field(default_factory=GyroScaleParams)
+    """Its ``std`` and ``time_constant_s`` are the gyro's stated ``scale_std`` and
+    ``scale_corr_time_s`` where the log states them (a ``--param`` wins over both)."""
 
 
 @dataclass(frozen=True)
 class RecommendedParams:
-    """Settings of :class:`Recommended` (``--param`` keys: these and the filter's)."""
+    """Settings of :class:`Recommended` (``--param`` keys: these, the filter's and the
+    blocks')."""
 
     filter: EKFParams | None = None
     """The EKF's settings; None: those of the chosen blocks (:data:`BLOCKS`) with the
     log's stated noise."""
+    blocks: BlockSettings = field(default_factory=BlockSettings)
     health: HealthParams = field(default_factory=HealthParams)
     self_calibrate: bool = True
     """Calibrate from the log what its ``[calibration]`` does not state."""
@@ -161,11 +221,19 @@ class Recommended(Estimator):
             from ..calibration.from_log import calibrated_meta
 
             self.meta = calibrated_meta(self.meta, calibration)
-        cls, base = BLOCKS[self.blocks]
+        preset, base = BLOCKS[tuple(b for b in self.blocks if b != GYRO_SCALE)]
         fp = p.filter or base  # the filter applies the log's stated noise (fusion.noise)
+        names = list(preset.blocks)
+        if GYRO_SCALE in self.blocks:  # the state carries what the per-radian noise spread
+            names.append(GYRO_SCALE)
+            fp = fixed(fp, gyro_scale_var_per_rad=0.0)
+        settings = {n: getattr(p.blocks, n) for n in names}
+        if GYRO_SCALE in settings:  # the gyro's stated scale error; --param over it
+            settings[GYRO_SCALE] = resolve(self.meta, settings[GYRO_SCALE])
         self.params = replace(p, filter=fp)
-        self.filter = cls(self.robot, self.meta, fp, landmarks)
-        self.variant = self.filter.name
+        self.filter = EKF(self.robot, self.meta, fp, landmarks, blocks=tuple(settings.values()))
+        self.filter.name = preset.name
+        self.variant = preset.name + (f"+{GYRO_SCALE}" if GYRO_SCALE in settings else "")
         """The registered method whose blocks this configuration is (e.g. ``ekf_scale``),
         or the one it extends and the blocks it adds (:data:`NORTHSTAR_EKF`)."""
         self.delay_s = float(self.meta.get("calibration", {}).get("odometry_delay_s", 0.0))
@@ -184,7 +252,7 @@ class Recommended(Estimator):
 
             cal = self_calibration(log)
         lm = log.landmarks if landmarks is None else landmarks
-        blocks = choose_blocks(log.streams, lm is not None)
+        blocks = choose_blocks(log.streams, lm is not None, log.meta)
         from .noise import with_sample_rates
 
         return cls(log.robot, with_sample_rates(log), p, lm, blocks, cal)

@@ -11,6 +11,8 @@ Kirubarajan 2001, Sec. 8.3). A filter is configured by naming its blocks,
     the gyro's scale-factor error of thesis Eq. 10, a Gauss-Markov state (Eq. 11);
 ``odometry_scales`` (:class:`OdometryScaleParams`, 3 states)
     the odometry's speed and yaw-rate scales and the landmark sensor's range scale;
+``landmark_yaw`` (:class:`LandmarkYawParams`, 1 state)
+    the landmark sensor's yaw about the mount the log states;
 ``beacon_error`` (:class:`BeaconErrorParams`, 6 states)
     Northstar's slowly varying errors and its frame's constant offsets;
 ``beacon_geometry`` (:class:`BeaconGeometryParams`, 2 states)
@@ -45,6 +47,8 @@ __all__ = [
     "EKFParams",
     "GyroScale",
     "GyroScaleParams",
+    "LandmarkYaw",
+    "LandmarkYawParams",
     "OdometryScaleParams",
     "OdometryScales",
     "StateBlock",
@@ -159,10 +163,13 @@ class BeaconErrorParams:
     housing). Treating such fixes as independent makes a filter overconfident; carrying
     the errors as states (Bar-Shalom et al. 2001, Sec. 8.3: coloured noise by state
     augmentation) keeps it honest.
+
+    The fix's total error std is the filter's own :attr:`EKFParams.beacon` (the log's
+    ``var_*`` columns where it has them): the one statement of the beacon's noise that
+    the log's ``[sensors.NAME.noise]`` and ``--param xy_std_m`` set, split here into its
+    white and slow parts.
     """
 
-    xy: BeaconNoise = field(default_factory=BeaconNoise)
-    """Total error std against distance, when the log reports no variances (thesis)."""
     corr_length_m: float = 0.5
     """Travel over which the slowly varying error decorrelates (the ceiling's relief as
     the detector sees it changes; a choice: the thesis gives none)."""
@@ -193,6 +200,15 @@ class OdometryScaleParams:
     range_std: float = 0.05
     """Prior std of the landmark sensor's range scale around 1: a camera that ranges by
     a landmark's apparent size errs in proportion if its focal length is off (5 %)."""
+
+
+@dataclass(frozen=True)
+class LandmarkYawParams:
+    """Prior of the ``landmark_yaw`` block (:class:`LandmarkYaw`)."""
+
+    std: float = math.radians(3.0)
+    """Std of the landmark sensor's true yaw about the mount meta.toml states: a mount
+    measured by hand (a square and a tape) is good to a few degrees."""
 
 
 @dataclass(frozen=True)
@@ -342,13 +358,32 @@ class OdometryScales(StateBlock):
         return (k * r, bearing), H
 
 
+class LandmarkYaw(StateBlock):
+    """The landmark sensor's yaw error ``d`` about its stated mount: every bearing reads
+    ``bearing - d``. A constant of the installation (no process noise); the map's
+    landmarks observe it, as the beacon's heading offset observes the detector's yaw.
+    """
+
+    name, size = "landmark_yaw", 1
+
+    def prior(self, est, x, P):
+        P[self.index, self.index] = self.params.std**2
+
+    def landmark(self, x, pred, H, landmark_xy):
+        (r, bearing), d = pred, x[self.index]
+        H = H.copy()
+        H[1, self.index] = -1.0
+        return (r, _wrap(bearing - d)), H
+
+
 class BeaconError(StateBlock):
     """Six beacon-error states: slow errors (ex, ey, etheta) and offsets (ox, oy, otheta).
 
     The slow errors are first-order Gauss-Markov in distance travelled,
     ``phi = exp(-|dP| / corr_length_m)``, with a spread that follows the sensor: each
-    fix's reported variance (or :class:`BeaconNoise`) times ``1 - white_frac``; when the
-    spread changes, the error state is rescaled with it (a scaled Gauss-Markov process).
+    fix's reported variance (or the filter's :class:`BeaconNoise`) times
+    ``1 - white_frac``; when the spread changes, the error state is rescaled with it (a
+    scaled Gauss-Markov process).
     The offsets are the frame's tilt or mis-survey and the detector's yaw in its housing:
     the heading offset is the in-filter alternative to
     :func:`~indoorloc.fusion.ekf.calibrate_mount_yaw`.
@@ -358,7 +393,7 @@ class BeaconError(StateBlock):
 
     def prior(self, est, x, P):
         e, i = self.params, self.index
-        sxy, sth = e.xy.std(*sensor_xy(x, est.beacon_mount))
+        sxy, sth = est.params.beacon.std(*sensor_xy(x, est.beacon_mount))
         slow = math.sqrt(1.0 - e.white_frac)
         self.slow_std = (slow * sxy, slow * sth)
         P[i, i] = P[i + 1, i + 1] = self.slow_std[0] ** 2
@@ -388,7 +423,8 @@ class BeaconError(StateBlock):
         """Split the fix's variance: the slow part rescales the error states, the
         white part (``white_frac``) is the update's R."""
         e = self.params
-        vx, vy, vth = beacon_variances(e.xy, *sensor_xy(est.kf.x, est.beacon_mount), d)
+        xy = sensor_xy(est.kf.x, est.beacon_mount)
+        vx, vy, vth = beacon_variances(est.params.beacon, *xy, d)
         vxy = 0.5 * (vx + vy)
         slow = 1.0 - e.white_frac
         self._rescale(est, math.sqrt(slow * vxy), math.sqrt(slow * vth))
@@ -466,6 +502,7 @@ class BeaconGeometry(StateBlock):
 BLOCKS = {
     "gyro_scale": (GyroScale, GyroScaleParams),
     "odometry_scales": (OdometryScales, OdometryScaleParams),
+    "landmark_yaw": (LandmarkYaw, LandmarkYawParams),
     "beacon_error": (BeaconError, BeaconErrorParams),
     "beacon_geometry": (BeaconGeometry, BeaconGeometryParams),
 }
