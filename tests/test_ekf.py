@@ -286,10 +286,10 @@ def test_late_stamped_fixes_are_carried_forward():
 
 
 @settings(max_examples=100, deadline=None)
-@given(st.integers(2, 3), st.integers(0, 2**31), st.floats(1e-6, 1e3))
+@given(st.integers(1, 3), st.integers(0, 2**31), st.floats(1e-6, 1e3))
 def test_small_inverse_by_cofactors(n, seed, scale):
-    """The hand-written 2x2/3x3 inverse the update uses, against the identity."""
-    from indoorloc.fusion.ekf import _inv_small
+    """The hand-written 1x1 to 3x3 inverse the update kernel uses, against the identity."""
+    from indoorloc.fusion.ekf.kernels import _inverse as _inv_small
 
     A = np.random.default_rng(seed).normal(size=(n, n))
     S = scale * (A @ A.T + 0.1 * np.eye(n))

@@ -6,7 +6,10 @@ range-bearing sightings at 5 Hz; about 70k messages). *End to end* is what the c
 does after reading the files: build the estimator for the log (its self-calibration
 included), replay every message, build the estimate table. The baseline in the same
 run is filterpy's EKF (:class:`~indoorloc.fusion.ekf.FilterpyEKF`, method
-``ekf_filterpy``) over the same log the same way. Each rate is the best of a few repeats.
+``ekf_filterpy``) over the same log the same way. Each rate is the best of a few repeats;
+the default's first run is reported on its own (``localize_first_run_s``): in a fresh
+interpreter it loads the EKF's compiled kernels from numba's cache, or compiles them
+when there is none.
 """
 
 from __future__ import annotations
@@ -20,27 +23,28 @@ from . import register_bench
 NOT_MESSAGES = ("ground_truth", "landmarks")
 
 
-def _rate(log, method: str, repeats: int) -> float:
+def _rate(log, method: str, repeats: int) -> tuple[float, float]:
+    """(best rate in messages per second, wall time of the first run)."""
     n = sum(len(f) for name, f in log.streams.items() if name not in NOT_MESSAGES)
-    best = 0.0
+    walls = []
     for _ in range(repeats):
         tic = time.perf_counter()
         localize(log, make(method, log))
-        best = max(best, n / (time.perf_counter() - tic))
-    return best
+        walls.append(time.perf_counter() - tic)
+    return n / min(walls), walls[0]
 
 
 @register_bench("localize")
 def localize_rates(quick: bool = False) -> dict:
     log = held_out_log(0, duration_s=120.0 if quick else 1200.0)
-    repeats = 1 if quick else 2
-    default = _rate(log, DEFAULT_METHOD, repeats)
-    filterpy = _rate(log, "ekf_filterpy", repeats)
+    default, first_s = _rate(log, DEFAULT_METHOD, 2 if quick else 3)
+    filterpy, _ = _rate(log, "ekf_filterpy", 1 if quick else 2)
     return {
         "localize_messages": sum(
             len(f) for name, f in log.streams.items() if name not in NOT_MESSAGES
         ),
         "localize_messages_per_s": default,
+        "localize_first_run_s": first_s,
         "localize_filterpy_ekf_messages_per_s": filterpy,
         "localize_speedup_vs_filterpy": default / filterpy,
     }

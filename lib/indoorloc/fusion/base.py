@@ -58,6 +58,8 @@ MOTION = ("wheels", "odometry")
 """A :attr:`Estimator.requires_streams` group: the robot's own motion, either stream."""
 
 COV_COLUMNS = ("cov_xx", "cov_xy", "cov_xt", "cov_yy", "cov_yt", "cov_tt")
+ROW_COLUMNS = ("x", "y", "theta", *COV_COLUMNS)
+"""The entries of :meth:`Estimator.estimate_row`."""
 
 HEALTH_RANK = {code: i for i, code in enumerate(HEALTH_CODES)}
 
@@ -114,6 +116,19 @@ class Estimator(ABC):
         if type(self).process is not Estimator.process:
             return True
         return self._handler(stream) is not None
+
+    def run_stream(self) -> str | None:
+        """A stream whose consecutive messages :meth:`runs` applies at once
+        (:func:`localize` hands it every run of them); None: one message at a time."""
+        return None
+
+    def runs(self, stream: str, data: dict):
+        """For :meth:`run_stream` (columns ``data``, with ``t``, rows in time order): a
+        function ``run(first, end, message)`` that applies rows ``first`` to ``end`` - 1
+        as :meth:`process` would one by one (``message(k)`` builds row k as a
+        :class:`Message`), returning (used, rows): a bool per message, and the
+        :meth:`estimate_row` after each (n, 9)."""
+        raise NotImplementedError(f"{self.name}: no runs of messages (run_stream is None)")
 
     def result(self, frame: pd.DataFrame) -> pd.DataFrame:
         """The estimate table :func:`localize` returns, given the online rows ``frame``.
@@ -265,26 +280,55 @@ def localize(
     est.start(t0, p0 if pose0 is None else np.asarray(pose0, dtype=float), cov0)
     take_health = getattr(est, "take_health", None)
     order = streams or replay_order(est) or tuple(STREAMS)
+    names, t, which, where = log.message_order(tuple(s for s in order if est.handles(s)))
+    n = len(t)
+    out = np.empty((n, 1 + len(ROW_COLUMNS)))  # t and the estimate row after each message
+    out[:, 0] = t
+    used = np.zeros(n, dtype=bool)
+    rank = np.zeros(n, dtype=np.int8)  # health code after each used message
+    records: dict[int, list[dict]] = {}
+
+    def message(k: int) -> Message:
+        i = which_l[k]
+        if i not in records:
+            records[i] = log.records(names[i])
+        return Message(t_l[k], names[i], records[i][where_l[k]])
+
+    t_l, which_l, where_l = t.tolist(), which.tolist(), where.tolist()
+    stream = est.run_stream()
+    run_end, run = {}, None  # first message of each run of the run stream -> one past its last
+    if stream in names and bool(np.all(np.diff(log.streams[stream]["t"].to_numpy()) >= 0)):
+        edges = np.diff(np.r_[0, (which == names.index(stream)).astype(np.int8), 0])
+        run_end = dict(zip(np.flatnonzero(edges == 1).tolist(),
+                           np.flatnonzero(edges == -1).tolist(), strict=True))  # fmt: skip
+        frame = log.streams[stream]
+        run = est.runs(stream, {c: frame[c].to_numpy() for c in frame.columns})
     process, estimate_row = est.process, est.estimate_row
-    rows, health = [], []
-    last_t = None
-    for msg in log.messages(tuple(s for s in order if est.handles(s))):
-        if process(msg):
-            t_s = msg.t_s
-            row = (t_s, *estimate_row())
-            code = take_health() if take_health else None
-            # one row per instant: the estimate once every message of that instant is in
-            if t_s == last_t:
-                rows[-1] = row
-                if code is not None and HEALTH_RANK[code] > HEALTH_RANK[health[-1]]:
-                    health[-1] = code
-            else:
-                rows.append(row)
-                health.append(code)
-                last_t = t_s
-    frame = estimate_frame(rows)
+    k = 0
+    while k < n:
+        j = run_end.get(k)
+        if j is not None:  # rows where[k] .. where[j - 1] of the run stream, in order
+            shift = k - where_l[k]
+            u, est_rows = run(where_l[k], where_l[j - 1] + 1, lambda r, d=shift: message(r + d))
+            out[k:j, 1:], used[k:j] = est_rows, u
+            if take_health and u.any():
+                rank[k + np.flatnonzero(u)[-1]] = HEALTH_RANK[take_health()]
+            k = j
+            continue
+        if process(message(k)):
+            out[k, 1:], used[k] = estimate_row(), True
+            if take_health:
+                rank[k] = HEALTH_RANK[take_health()]
+        k += 1
+    # one row per instant: the estimate once every message of that instant is in
+    kept = np.flatnonzero(used)
+    t_used = out[kept, 0]
+    first = np.r_[True, t_used[1:] != t_used[:-1]]
+    frame = estimate_frame(out[kept[np.r_[first[1:], True]]])
     if take_health:
-        frame["health"] = health
+        worst = np.zeros(int(first.sum()), dtype=np.int8)
+        np.maximum.at(worst, np.cumsum(first) - 1, rank[kept])
+        frame["health"] = [HEALTH_CODES[i] for i in worst.tolist()]
     return est.result(frame)
 
 
@@ -297,4 +341,4 @@ def replay_order(est: Estimator) -> tuple[str, ...] | None:
 
 def estimate_frame(rows) -> pd.DataFrame:
     """An estimate table: t, x, y, theta and the covariance entries :data:`COV_COLUMNS`."""
-    return pd.DataFrame(rows, columns=["t", "x", "y", "theta", *COV_COLUMNS])
+    return pd.DataFrame(rows, columns=["t", *ROW_COLUMNS])

@@ -37,7 +37,9 @@ messages carry arrays of M runs that share their time stamps.
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, NamedTuple
+
+import numpy as np
 
 from ..estimators.odometry import wheel_velocities
 from ..robot import DiffDriveParams
@@ -45,7 +47,7 @@ from ..robot import DiffDriveParams
 if TYPE_CHECKING:
     from .odometry import Calibration
 
-__all__ = ["STATIONARY_SPEED_M_S", "WHEEL_TIMEOUT_S", "MotionInput"]
+__all__ = ["STATIONARY_SPEED_M_S", "WHEEL_TIMEOUT_S", "MotionInput", "Samples"]
 
 WHEEL_TIMEOUT_S = 0.5
 """Hold a motion sample's speeds this long at most (the gyro's timeout, 5 samples at
@@ -128,16 +130,26 @@ class MotionInput:
         """
         if self.stream != "wheels" and not self._claim("wheels"):
             return None
-        cal, dt = self.calibration, t_s - self.t_sample_s
+        dt = t_s - self.t_sample_s
+        prev = self._ticks
         if "ticks_left" in data and "ticks_right" in data:
-            tl, tr = data["ticks_left"], data["ticks_right"]
-            prev = self._ticks
             if prev is None or dt <= 0.0:
                 if prev is None:
-                    self._ticks = (tl, tr)
+                    self._ticks = (data["ticks_left"], data["ticks_right"])
                     self._set_sample_time(t_s)
                 return None
-            self._ticks = (tl, tr)
+            self._ticks = (data["ticks_left"], data["ticks_right"])
+        vl, vr, du_l, du_r, still = self._wheel_sample(data, dt, prev)
+        self._hold(t_s, dt, vl, vr, du_l, du_r, still)
+        return dt, du_l, du_r
+
+    def _wheel_sample(self, data, dt, prev):
+        """Calibrated wheel speeds, travel and standstill of a wheels sample ending an
+        interval ``dt`` (``prev``: the previous counts). Elementwise: one sample, or a
+        run of them (:meth:`run`)."""
+        cal = self.calibration
+        if "ticks_left" in data and "ticks_right" in data:
+            tl, tr = data["ticks_left"], data["ticks_right"]
             dl = (tl - prev[0]) * self.robot.metres_per_tick_left
             dr = (tr - prev[1]) * self.robot.metres_per_tick_right
             vl, vr = dl / dt * cal.c_left, dr / dt * cal.c_right
@@ -154,8 +166,7 @@ class MotionInput:
                 "wheels.csv: needs ticks_left and ticks_right, or v_left and v_right; "
                 f"found {', '.join(k for k in data if k != 't')}"
             )
-        self._hold(t_s, dt, vl, vr, du_l, du_r, still)
-        return dt, du_l, du_r
+        return vl, vr, du_l, du_r, still
 
     def odometry(self, t_s: float, data: dict):
         """As :meth:`wheels`, from body velocity: the robot's own wheel speeds recovered.
@@ -165,14 +176,19 @@ class MotionInput:
         """
         if self.stream != "odometry" and not self._claim("odometry"):
             return None
-        cal, dt = self.calibration, t_s - self.t_sample_s
+        dt = t_s - self.t_sample_s
+        vl, vr, du_l, du_r, still = self._odometry_sample(data, dt)
+        self._hold(t_s, dt, vl, vr, du_l, du_r, still)
+        return dt, du_l, du_r
+
+    def _odometry_sample(self, data, dt):
+        """:meth:`_wheel_sample` for a body-velocity sample (elementwise too)."""
+        cal = self.calibration
         vl, vr = wheel_velocities(data["v"], data["omega"], self.robot.wheelbase_m)
         vl, vr = vl * cal.c_left, vr * cal.c_right
         s = self.stationary_speed_m_s
         still = (abs(0.5 * (vl + vr)) < s) & (abs((vr - vl) / cal.epsilon) < s)
-        du_l, du_r = vl * dt, vr * dt
-        self._hold(t_s, dt, vl, vr, du_l, du_r, still)
-        return dt, du_l, du_r
+        return vl, vr, vl * dt, vr * dt, still
 
     def travel(self, du_left_m, du_right_m):
         """Eq. 2: travel of the axle centre."""
@@ -197,10 +213,12 @@ class MotionInput:
             self._pending = (owed_l, owed_r)
         self.t_sample_s, self.hold_until_s = t_s, t_s + self.wheel_timeout_s
         self._v_l, self._v_r = vl, vr
-        self.v_m_s = 0.5 * (vl + vr)
-        self.w_rad_s = (vr - vl) / self.wheelbase_m
-        self.abs_speed_m_s = 0.5 * (abs(vl) + abs(vr))
+        self.v_m_s, self.w_rad_s, self.abs_speed_m_s = self._speeds(vl, vr)
         self.still = still
+
+    def _speeds(self, vl, vr):
+        """(travel speed, yaw rate, mean absolute wheel speed) of wheel speeds (Eq. 2, 8)."""
+        return 0.5 * (vl + vr), (vr - vl) / self.wheelbase_m, 0.5 * (abs(vl) + abs(vr))
 
     @property
     def stale(self) -> bool:
@@ -246,3 +264,93 @@ class MotionInput:
             0.5 * (abs(du_l) + abs(du_r)),
             still,
         )
+
+    # --- runs of samples ---------------------------------------------------------------
+    def samples(self, stream: str, data: dict) -> Samples:
+        """Every sample of a motion stream (columns ``data``, with ``t``) as :meth:`wheels`
+        or :meth:`odometry` reads it after the sample before it, in one pass over
+        arrays: the per-sample view that :meth:`run` steps through."""
+        t = np.asarray(data["t"], dtype=float)
+        dt = np.diff(t, prepend=np.nan)
+        odd = ~(dt <= self.wheel_timeout_s)  # a gap (or the first sample)
+        ticks = None
+        with np.errstate(divide="ignore", invalid="ignore"):
+            if stream == "odometry":
+                sample = self._odometry_sample(data, dt)
+            elif "ticks_left" in data and "ticks_right" in data:
+                tl, tr = data["ticks_left"], data["ticks_right"]
+                ticks = (tl.tolist(), tr.tolist())
+                prev = (np.r_[tl[:1], tl[:-1]], np.r_[tr[:1], tr[:-1]])
+                sample = self._wheel_sample(data, dt, prev)
+                odd |= ~(dt > 0.0)  # a count stamped like the one before: not used
+            else:
+                sample = self._wheel_sample(data, dt, None)
+            vl, vr, du_l, du_r, still = sample  # a sample left to wheels() may be inf here
+            v, w, a = self._speeds(vl, vr)
+        odd_at = np.flatnonzero(odd)
+        next_odd = np.searchsorted(odd_at, np.arange(len(t)))  # first odd sample from each
+        next_odd = np.r_[odd_at, len(t)][next_odd]
+        return Samples(stream, t, t.tolist(), dt.tolist(), vl, vr, du_l, du_r, still, v, w, a,
+                       ticks, next_odd.tolist())  # fmt: skip
+
+    def run(self, s: Samples, first: int, end: int):
+        """The steps of samples ``first`` to ``end`` - 1 of ``s`` (:meth:`samples`), each
+        sample followed by a step to its time: what :meth:`wheels` or :meth:`odometry`
+        then :meth:`step` would give sample by sample, for as many leading samples as
+        are ordinary (the stream already read, the sample before read as such, nothing
+        owed, no gap longer than the timeout, a count later than the one before).
+
+        Returns ``(n, steps)``: the number of samples taken, and for them the arrays
+        (dt_s, d_travel_m, w_rad_s, abs_travel_m, still, stepped), ``stepped`` False
+        where no time passed since the last step (no step: the other entries are 0).
+        The state is left as after the n-th sample's step.
+        """
+        before = first - 1
+        if (
+            self.stream != s.stream
+            or self._pending is not None
+            or before < 0
+            or self.t_sample_s != s.t_list[before]
+            or (s.ticks is not None and self._ticks != (s.ticks[0][before], s.ticks[1][before]))
+        ):
+            return 0, None
+        end = min(end, s.next_odd[first])
+        if end <= first:
+            return 0, None
+        t_s = s.t[first:end]
+        t_step = np.maximum.accumulate(np.r_[self._t_step, t_s])
+        dt_step = t_s - t_step[:-1]
+        stepped = dt_step > 0.0
+        dt_step[~stepped] = 0.0
+        last = end - 1
+        if s.ticks is not None:
+            self._ticks = (s.ticks[0][last], s.ticks[1][last])
+        self._hold(s.t_list[last], s.dt_list[last], float(s.vl[last]), float(s.vr[last]),
+                   float(s.du_l[last]), float(s.du_r[last]), bool(s.still[last]))  # fmt: skip
+        self._t_step = float(t_step[-1])
+        k = slice(first, end)
+        travel, turn, wheels = s.v[k] * dt_step, s.w[k], s.abs_speed[k] * dt_step
+        return end - first, (dt_step, travel, turn, wheels, s.still[k], stepped)
+
+
+class Samples(NamedTuple):
+    """A motion stream's samples as :meth:`MotionInput.samples` reads them (arrays, and
+    lists of the floats :meth:`MotionInput.run` reads one at a time)."""
+
+    stream: str
+    t: np.ndarray
+    t_list: list
+    dt_list: list
+    vl: np.ndarray
+    vr: np.ndarray
+    du_l: np.ndarray
+    du_r: np.ndarray
+    still: np.ndarray
+    v: np.ndarray
+    w: np.ndarray
+    abs_speed: np.ndarray
+    ticks: tuple | None
+    """(left, right) counts as lists, for a wheels stream of counts."""
+    next_odd: list
+    """For each sample, the first sample from it on that :meth:`MotionInput.run` leaves
+    to the per-sample methods."""

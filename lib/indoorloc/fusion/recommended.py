@@ -228,9 +228,30 @@ class Recommended(Estimator):
             used = self._apply(self._pending.popleft()) or used
         return used
 
+    def run_stream(self) -> str | None:
+        """The filter's (:meth:`EKF.run_stream`), unless odometry is held back."""
+        return None if self.delay_s > 0.0 else self.filter.run_stream(self.streams_available)
+
+    def runs(self, stream: str, data: dict):
+        """:meth:`EKF.runs`, each run watched as :meth:`process` watches one message."""
+        run = self.filter.runs(stream, data)
+        t = data["t"]
+
+        def watched(first: int, end: int, message) -> tuple:
+            out = run(first, end, message)
+            self._watch(float(t[end - 1]), stream)
+            return out
+
+        return watched
+
     def _apply(self, msg: Message) -> bool:
+        used = self.filter.process(msg)
+        self._watch(msg.t_s, msg.stream)
+        return used
+
+    def _watch(self, t_s: float, stream: str) -> None:
+        """The health monitor's part, after the filter took messages up to ``t_s``."""
         f = self.filter
-        used = f.process(msg)
         self.t_s = f.t_s
         log = f.nis_log
         while self._seen < len(log):
@@ -244,9 +265,8 @@ class Recommended(Estimator):
                 self._health = max(self._health, 1)
         if f.resets > self._resets:
             self._resets = f.resets
-            self.monitor.reset(msg.t_s, msg.stream)
+            self.monitor.reset(t_s, stream)
             self._health = 2
-        return used
 
     def take_health(self) -> str:
         """The worst health code (:data:`HEALTH_CODES`) since the last call."""

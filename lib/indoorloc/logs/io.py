@@ -65,21 +65,31 @@ class Log:
         before gyro before absolute fixes), then file order, so replays are repeatable.
         An empty ``streams`` yields nothing.
         """
+        names, t, which, row = self.message_order(streams)
+        if not names:
+            return
+        records = [self.records(s) for s in names]
+        for t_s, i, r in zip(t.tolist(), which.tolist(), row.tolist(), strict=True):
+            yield Message(t_s, names[i], records[i][r])
+
+    def records(self, stream: str) -> list[dict]:
+        """The rows of ``stream`` as dicts of Python scalars: the data of its messages."""
+        return _records(self.streams[stream])
+
+    def message_order(self, streams: tuple[str, ...] | None = None):
+        """The order of :meth:`messages` as arrays: ``(names, t_s, which, row)``, the
+        timed streams chosen and, for each message in time order, its time, the index
+        of its stream in ``names`` and its row in that stream's frame."""
         chosen = tuple(STREAMS) if streams is None else streams
         names = [s for s in chosen if s in self.streams and STREAMS[s].timed]
         frames = [self.streams[s] for s in names]
         if not frames:
-            return
+            return names, np.empty(0), np.empty(0, dtype=int), np.empty(0, dtype=int)
         t = np.concatenate([f["t"].to_numpy(dtype=float) for f in frames])
         which = np.concatenate([np.full(len(f), i) for i, f in enumerate(frames)])
         row = np.concatenate([np.arange(len(f)) for f in frames])
-        order = np.lexsort((row, which, t)).tolist()
-        # flat lists in frame order, indexed like t: a replay is one list lookup a message
-        records = [r for f in frames for r in _records(f)]
-        labels = [n for n, f in zip(names, frames, strict=True) for _ in range(len(f))]
-        t_s = t.tolist()
-        for k in order:
-            yield Message(t_s[k], labels[k], records[k])
+        order = np.lexsort((row, which, t))
+        return names, t[order], which[order], row[order]
 
 
 def _records(frame: pd.DataFrame) -> list[dict]:

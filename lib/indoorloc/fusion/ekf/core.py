@@ -4,18 +4,16 @@ The filter of :mod:`indoorloc.fusion.ekf` (its docstring gives the model). One c
 configuration switches on its state blocks (:mod:`~indoorloc.fusion.ekf.options`); the
 registered methods are presets of it (:mod:`~indoorloc.fusion.ekf.presets`).
 
-Three ways to run the same equations, by configuration:
+Two ways to run the same equations, by configuration:
 
-* no state blocks: plain floats on the ten distinct entries of P (the hot path of
-  prediction and zero-rate update; numpy's per-call overhead, ~1 us, would cost more
-  than the whole 4x4 arithmetic);
-* state blocks: a state vector and P as arrays, the mean, Jacobian and noise of each
-  step in floats written into preallocated arrays (F = I but for a few entries), and
-  two matrix products for F P F^T;
+* the array path: the state vector and P as arrays, every prediction and update a
+  compiled kernel (:mod:`~indoorloc.fusion.ekf.kernels`), and a run of motion messages
+  between two other messages one kernel call (:meth:`EKF.runs`);
 * ``dense=True``: the reference, through ``filterpy.kalman.ExtendedKalmanFilter`` with
   the model functions of :mod:`~indoorloc.fusion.ekf.models` (:func:`unicycle_step`,
-  :func:`process_noise`). The tests check that all three agree; the speed benchmark
-  compares the fast paths with it.
+  :func:`process_noise`) and the blocks' own hooks. A block of one's own (a
+  :class:`~indoorloc.fusion.ekf.options.StateBlock` the kernels do not know) runs this
+  way too. The tests check that both agree; the speed benchmark compares them.
 """
 
 from __future__ import annotations
@@ -33,11 +31,13 @@ from scipy.stats import chi2
 
 from ...geometry import wrap_angle
 from ...logs.sensors import sensor_mount, sensor_param
-from ..base import MOTION, Estimator
+from ..base import LATE_TOLERANCE_S, MOTION, Estimator
 from ..motion_input import MotionInput
 from ..noise import beacon_variances, landmark_variances, resolve
 from ..odometry import Calibration
 from ..params import keep_given
+from . import kernels
+from .kernels import KERNEL_BLOCKS, heading_input, model_config
 from .models import (
     _landmark_map,
     _wrap,
@@ -47,7 +47,7 @@ from .models import (
     sensor_xy,
     unicycle_step,
 )
-from .options import BeaconErrorParams, EKFParams, make_blocks
+from .options import BLOCKS, BeaconErrorParams, EKFParams, make_blocks
 
 __all__ = [
     "EKF",
@@ -85,37 +85,6 @@ def motion_input(est, params: EKFParams) -> MotionInput:
     )
 
 
-_UPPER = np.array([0, 1, 2, 3, 5, 6, 7, 10, 11, 15])
-"""Flat indices of a 4x4 matrix's upper triangle, row by row (the order of EKF._p)."""
-_FULL_FROM_UPPER = np.array([[0, 1, 2, 3], [1, 4, 5, 6], [2, 5, 7, 8], [3, 6, 8, 9]])
-"""Where each entry of the full 4x4 P sits in EKF._p."""
-
-
-def _inv_small(S: np.ndarray) -> np.ndarray:
-    """Inverse of a 2x2 or 3x3 innovation covariance by cofactors (numpy's LAPACK call
-    costs ten times more at this size); larger ones go to numpy."""
-    n = len(S)
-    if n == 2:
-        (a, b), (c, d) = S.tolist()
-        det = a * d - b * c
-        return np.array([[d, -b], [-c, a]]) / det
-    if n == 3:
-        (a, b, c), (d, e, f), (g, h, i) = S.tolist()
-        A, B, C = e * i - f * h, f * g - d * i, d * h - e * g
-        det = a * A + b * B + c * C
-        return (
-            np.array(
-                [
-                    [A, c * h - b * i, b * f - c * e],
-                    [B, a * i - c * g, c * d - a * f],
-                    [C, b * g - a * h, a * e - b * d],
-                ]
-            )
-            / det
-        )
-    return np.linalg.inv(S)
-
-
 def _diag3(a: float, b: float, c: float) -> np.ndarray:
     return np.array([[a, 0.0, 0.0], [0.0, b, 0.0], [0.0, 0.0, c]])
 
@@ -133,35 +102,6 @@ def _pad(H: np.ndarray, n: int) -> np.ndarray:
     return Hn
 
 
-def _heading_step(b: float, s: float, dt: float, w: float, gyro: bool):
-    """Heading increment over ``dt`` and its derivatives by the bias and the scale error:
-    ``(w - b) / (1 + s) dt`` from the gyro's raw rate ``w`` (Eq. 10), ``w dt`` from the
-    wheels'. Floats (:func:`unicycle_step` is the array form)."""
-    if not gyro:
-        return w * dt, 0.0, 0.0
-    k = 1.0 / (1.0 + s)
-    rate = (w - b) * k
-    return rate * dt, -dt * k, -rate * dt * k
-
-
-def _pose_noise(p: EKFParams, dt: float, dP: float, c: float, s: float, q_th: float):
-    """Q's pose block (q00, q01, q02, q11, q12, q22) for travel ``dP`` along the mid-point
-    heading (cos ``c``, sin ``s``): along/cross-track travel noise rotated to the room
-    frame, heading noise ``q_th`` entering x, y through the mid-point heading
-    (dx/dth = -dy/2, dy/dth = dx/2). Floats (:func:`process_noise` is the array form)."""
-    qa = p.travel_var_m2_per_m * abs(dP) + (p.travel_var_m2_per_s * dt if dP else 0.0)
-    ql = p.lateral_var_m2_per_m * abs(dP)
-    hx, hy = -0.5 * dP * s, 0.5 * dP * c
-    return (
-        qa * c * c + ql * s * s + q_th * hx * hx,
-        (qa - ql) * c * s + q_th * hx * hy,
-        q_th * hx,
-        qa * s * s + ql * c * c + q_th * hy * hy,
-        q_th * hy,
-        q_th,
-    )
-
-
 class _StatePassingEKF(ExtendedKalmanFilter):
     """filterpy's EKF with a non-linear mean: ``predict(u)`` sets x to ``u`` = f(x)."""
 
@@ -172,10 +112,10 @@ class _StatePassingEKF(ExtendedKalmanFilter):
 class EKF(Estimator):
     """Extended Kalman filter on (x, y, theta, gyro bias) and the state blocks configured.
 
-    See :mod:`indoorloc.fusion.ekf` for the model. Without blocks the filter runs on
-    plain floats (the fast path); with blocks on a state vector and arrays; with
+    See :mod:`indoorloc.fusion.ekf` for the model. The filter runs on compiled kernels
+    over the state vector and P (:mod:`~indoorloc.fusion.ekf.kernels`); with
     ``dense=True`` through ``filterpy.kalman.ExtendedKalmanFilter`` (the same equations:
-    the tests check that the three agree, and the speed benchmark compares them).
+    the tests check that the two agree, and the speed benchmark compares them).
 
     Parameters
     ----------
@@ -242,16 +182,20 @@ class EKF(Estimator):
         for b in self.blocks:
             if isinstance(b.params, BeaconErrorParams):  # the beacon's stated noise wins
                 b.params = resolve(self.meta, b.params)
-        self.dense = bool(dense or self.blocks)
-        """Whether the state is a vector (``kf.x``, ``kf.P``), not the plain floats."""
-        self.filterpy = bool(dense)
-        """Whether the linear algebra runs through filterpy (the reference)."""
+        self.dense = True
+        """The state is a vector (``kf.x``, ``kf.P``, the step's Jacobian ``kf.F``): what
+        the smoother reads (:mod:`~indoorloc.fusion.smoother`)."""
+        known = {cls for cls, _ in BLOCKS.values()}
+        self.filterpy = bool(dense) or any(
+            type(b) not in known or b.name not in KERNEL_BLOCKS for b in self.blocks
+        )
+        """Whether the linear algebra runs through filterpy (the reference, and the way
+        for a block of one's own, whose equations the kernels do not hold)."""
         self.n_state = 4
         for b in self.blocks:
             b.index, self.n_state = self.n_state, self.n_state + b.size
         self._block = {b.name: b for b in self.blocks}
-        self._scale = self._block.get("gyro_scale")
-        if self.dense:
+        if not hasattr(self, "kf"):  # a subclass may bring its own (the UKF's)
             self.kf = _StatePassingEKF(self.n_state, 1)
             self.kf.x = np.zeros(self.n_state)
 
@@ -275,7 +219,7 @@ class EKF(Estimator):
         self._t_pred = float(t_s)
         self.motion = motion_input(self, p)
         self.motion.reset(self.t_s)
-        self._w_gyro: float | None = None
+        self._w_gyro = math.nan  # the last gyro sample's rate (NaN: none yet)
         self._t_gyro = -math.inf
         self._rejects = 0
         self._travel_m = 0.0  # wheels' mean absolute travel since start (min_fix_travel_m)
@@ -283,16 +227,16 @@ class EKF(Estimator):
         self.fixes_skipped = 0
         self.fixes_stale = 0
         # dead-reckoned track (t, x, y, theta) for delayed fixes; kept only with a latency
-        self._odo = [float(t_s), x, y, _wrap(th)]
+        self._odo = np.array([float(t_s), x, y, _wrap(th)])
         self._track: deque | None = (
-            deque([tuple(self._odo)], maxlen=512) if self.beacon_latency_s > 0 else None
+            deque([tuple(self._odo.tolist())], maxlen=512) if self.beacon_latency_s > 0 else None
         )
         self.nis_log.clear()
         self.flips = self.resets = 0
-        n = self.n_state  # the arrays of the dense path's steps, reused (F = I + a few entries)
-        self._I, self._F, self._A = np.eye(n), np.eye(n), np.empty((n, n))
-        self._Q, self._g = np.zeros((n, n)), np.zeros(n)
-        self._g[2] = 1.0  # d theta / d(heading increment)
+        n = self.n_state  # the kernels' scratch arrays, reused
+        self._F, self._Q, self._A = np.eye(n), np.zeros((n, n)), np.empty((n, n))
+        self.kf.F = self._F
+        self._cfg = model_config(self.params, self.blocks)
 
     @property
     def pose(self) -> np.ndarray:
@@ -309,9 +253,7 @@ class EKF(Estimator):
     @property
     def P(self) -> np.ndarray:
         """Full state covariance (n_state, n_state)."""
-        if self.dense:
-            return self.kf.P.copy()
-        return np.array(self._p)[_FULL_FROM_UPPER]
+        return self.kf.P.copy()
 
     @property
     def cov(self) -> np.ndarray:
@@ -319,19 +261,12 @@ class EKF(Estimator):
 
     def estimate_row(self) -> tuple[float, ...]:
         x = self._x
-        if self.dense:
-            (a, b, c), (_, d, e), (_, _, f) = self.kf.P[:3, :3].tolist()
-            return (x[0], x[1], x[2], a, b, c, d, e, f)
-        p = self._p
-        return (x[0], x[1], x[2], p[0], p[1], p[2], p[4], p[5], p[7])
+        (a, b, c), (_, d, e), (_, _, f) = self.kf.P[:3, :3].tolist()
+        return (x[0], x[1], x[2], a, b, c, d, e, f)
 
     def _start_state(self, x4, P4) -> None:
         """The start state: pose and bias ``x4``, their covariance ``P4`` (4, 4), and each
         block's prior (no correlation between blocks at the start)."""
-        if not self.dense:
-            self._x = list(x4)
-            self._set_P(P4)
-            return
         x, P = np.zeros(self.n_state), np.zeros((self.n_state, self.n_state))
         x[:4], P[:4, :4] = x4, 0.5 * (P4 + P4.T)
         for b in self.blocks:
@@ -341,22 +276,18 @@ class EKF(Estimator):
 
     def _set_pose_state(self, x4, P) -> None:
         """Replace pose and bias by ``x4`` and the covariance by ``P`` (a reset)."""
-        if self.dense:
-            self.kf.x[:4] = x4
+        self.kf.x[:4] = x4
         self._x = list(x4)
         self._set_P(P)
 
     def _set_P(self, P: np.ndarray) -> None:
-        if self.dense:  # the leading block of the state's covariance
-            full = np.array(self.kf.P, dtype=float)
-            full[: len(P), : len(P)] = P
-            self.kf.P = 0.5 * (full + full.T)
-            return
-        # the upper triangle of (P + P^T) / 2: symmetric by construction
-        self._p = tuple((0.5 * (P + P.T)).ravel()[_UPPER].tolist())
+        """Replace the leading block of the state's covariance by ``P`` (symmetrised)."""
+        full = np.array(self.kf.P, dtype=float)
+        full[: len(P), : len(P)] = P
+        self.kf.P = 0.5 * (full + full.T)
 
     def _theta_var(self) -> float:
-        return float(self.kf.P[2, 2]) if self.dense else self._p[7]
+        return float(self.kf.P[2, 2])
 
     def _block_state(self, name: str, k: int, default):
         b = self._block.get(name)
@@ -413,118 +344,100 @@ class EKF(Estimator):
             return
         self._t_pred = t_s
         dt, dP, w_wheels, travel_m, still = step
-        p = self.params
         self._travel_m += travel_m
-        if still:  # no wheel motion: no turn (the zero-rate update's premise)
-            gyro, w, q_th = False, 0.0, 0.0
-        elif self._w_gyro is not None and t_s - self._t_gyro <= p.gyro_timeout_s:
-            gyro, w = True, self._w_gyro
-            q_th = (p.gyro_rate_var_rad2_s + p.gyro_scale_var_per_rad * abs(w - self._x[3])) * dt
-        else:
-            gyro, w = False, w_wheels
-            q_th = (
-                p.wheel_heading_var_rad2_per_m * abs(dP)
-                + (p.wheel_heading_var_rad2_per_rad * abs(w * dt))
-                + p.wheel_heading_var_rad2_per_s * dt
-            )
+        bias = self._x[3]
+        gyro, w, q_th = heading_input(
+            self._cfg, t_s, dt, dP, w_wheels, still, bias, self._w_gyro, self._t_gyro
+        )
         if self._track is not None:
-            dth = (w - self._x[3]) * dt if gyro else w * dt
-            _, ox, oy, oth = self._odo
-            m = oth + 0.5 * dth
-            self._odo = [t_s, ox + dP * math.cos(m), oy + dP * math.sin(m), oth + dth]
-            self._track.append(tuple(self._odo))
+            kernels.dead_reckon(self._odo, t_s, dt, dP, w, gyro, bias)
+            self._track.append(tuple(self._odo.tolist()))
         self._predict(dt, dP, w, gyro, q_th)
 
     def _predict(self, dt: float, dP: float, w: float, gyro: bool, q_th: float) -> None:
-        """P <- F P F^T + Q for the mid-point unicycle step, on P's ten distinct entries.
+        """P <- F P F^T + Q for the mid-point unicycle step and the blocks' dynamics
+        (:func:`~indoorloc.fusion.ekf.kernels.predict`).
 
         Heading increment ``(w - b) dt`` when ``gyro`` (``w`` the raw gyro rate), else
         ``w dt`` (the wheels' yaw rate); ``q_th`` is its variance.
         """
-        if self.dense:
-            if self.filterpy:
-                return self._predict_filterpy(dt, dP, w, gyro, q_th)
-            return self._predict_dense(dt, dP, w, gyro, q_th)
-        p = self.params
-        x, y, th, b = self._x
-        dth, f23, _ = _heading_step(b, 0.0, dt, w, gyro)  # f23 = d(dth)/d(bias)
-        m = th + 0.5 * dth
-        c, s = math.cos(m), math.sin(m)
-        dx, dy = dP * c, dP * s
-        self._x = [x + dx, y + dy, _wrap(th + dth), b]
-        # F = I + E; E[0,2] = -dy, E[1,2] = dx, E[0,3] = -dy/2 f23, E[1,3] = dx/2 f23, E[2,3] = f23
-        f02, f12 = -dy, dx
-        f03, f13 = 0.5 * f02 * f23, 0.5 * f12 * f23
-        p00, p01, p02, p03, p11, p12, p13, p22, p23, p33 = self._p
-        # A = F P (rows)
-        a00 = p00 + f02 * p02 + f03 * p03
-        a01 = p01 + f02 * p12 + f03 * p13
-        a02 = p02 + f02 * p22 + f03 * p23
-        a03 = p03 + f02 * p23 + f03 * p33
-        a11 = p11 + f12 * p12 + f13 * p13
-        a12 = p12 + f12 * p22 + f13 * p23
-        a13 = p13 + f12 * p23 + f13 * p33
-        a22 = p22 + f23 * p23
-        a23 = p23 + f23 * p33
-        # N = A F^T (upper triangle); row 3 of A is row 3 of P
-        n00 = a00 + f02 * a02 + f03 * a03
-        n01 = a01 + f12 * a02 + f13 * a03
-        n02 = a02 + f23 * a03
-        n11 = a11 + f12 * a12 + f13 * a13
-        n12 = a12 + f23 * a13
-        n22 = a22 + f23 * a23
-        n03, n13, n23 = a03, a13, a23
-        q00, q01, q02, q11, q12, q22 = _pose_noise(p, dt, dP, c, s, q_th)
-        self._p = (
-            n00 + q00, n01 + q01, n02 + q02, n03, n11 + q11, n12 + q12, n13, n22 + q22, n23,
-            p33 + p.bias_rw_var_rad2_s3 * dt,
-        )  # fmt: skip
+        if self.filterpy:
+            return self._predict_filterpy(dt, dP, w, gyro, q_th)
+        kf = self.kf
+        kernels.predict(kf.x, kf.P, self._F, self._Q, self._A, self._cfg, dt, dP, w, gyro, q_th)
+        self._x = kf.x[:4].tolist()
 
-    def _predict_dense(self, dt: float, dP: float, w: float, gyro: bool, q_th: float) -> None:
-        """:meth:`_predict` on the state vector and arrays: the blocks' inputs, the
-        kinematic states' mean, Jacobian and noise in floats (those of
-        :func:`unicycle_step` and :func:`process_noise`, with the gyro scale as the fifth
-        state when carried) written into the reused F and Q, each block's dynamics, then
-        P <- F P F^T + Q (two products: numpy's per-call cost, not the arithmetic,
-        dominates at this size)."""
-        kf, blocks = self.kf, self.blocks
-        x = kf.x
-        dP_in, w_in = dP, w
-        for b in blocks:
-            dP_in, w_in = b.motion(x, dP_in, w_in, gyro)
-        dP_in, w_in = float(dP_in), float(w_in)
-        px, py, th, bias = self._x
-        scale = self._scale
-        sc = float(x[4]) if scale else 0.0
-        dth, f_b, f_s = _heading_step(bias, sc, dt, w_in, gyro)
-        m = th + 0.5 * dth
-        c, s = math.cos(m), math.sin(m)
-        dx, dy = dP_in * c, dP_in * s
-        gx, gy = -0.5 * dy, 0.5 * dx  # d(x, y) / d(heading increment)
-        F, Q, g = self._F, self._Q, self._g
-        np.copyto(F, self._I)
-        Q.fill(0.0)
-        x_new = x.copy()
-        x_new[0], x_new[1], x_new[2] = px + dx, py + dy, _wrap(th + dth)
-        F[0, 2], F[1, 2] = -dy, dx
-        F[0, 3], F[1, 3], F[2, 3] = gx * f_b, gy * f_b, f_b
-        if scale:  # Eq. 11: a Gauss-Markov scale error
-            phi = math.exp(-dt / scale.params.time_constant_s)
-            F[0, 4], F[1, 4], F[2, 4], F[4, 4] = gx * f_s, gy * f_s, f_s, phi
-            x_new[4] = phi * sc
-        q00, q01, q02, q11, q12, q22 = _pose_noise(self.params, dt, dP_in, c, s, q_th)
-        Q[0, 0], Q[1, 1], Q[2, 2] = q00, q11, q22
-        Q[0, 1] = Q[1, 0] = q01
-        Q[0, 2] = Q[2, 0] = q02
-        Q[1, 2] = Q[2, 1] = q12
-        Q[3, 3] = self.params.bias_rw_var_rad2_s3 * dt
-        g[0], g[1] = gx, gy
-        for b in blocks:
-            b.predict(x, x_new, F, Q, dt, dP, w, gyro, g)
-        P = np.dot(np.dot(F, kf.P, out=self._A), F.T)
-        P += Q
-        kf.x, kf.P, kf.F = x_new, P, F
-        self._x = x_new[:4].tolist()
+    # --- a run of motion messages in one call ------------------------------------------
+    def run_stream(self, available: frozenset[str] | None = None) -> str | None:
+        """The motion stream whose consecutive messages :meth:`runs` takes at once:
+        the one the motion input reads (or will read of the streams ``available``, by
+        default :attr:`streams_available`), on the array path, unless a subclass or a
+        caller has replaced a step of the filter (the smoother and the factor graph
+        record :meth:`_predict`), which the compiled run would not call."""
+        if self.filterpy:
+            return None
+        for name in ("process", "on_wheels", "on_odometry", "_advance", "_predict"):
+            if name in self.__dict__ or getattr(type(self), name) is not getattr(EKF, name):
+                return None
+        claimed = getattr(getattr(self, "motion", None), "stream", None)  # once started
+        if claimed is not None:
+            return claimed
+        available = available or self.streams_available or ()
+        return next((s for s in MOTION if s in available), None)
+
+    def runs(self, stream: str, data: dict):
+        """A function ``run(first, end, message)`` applying messages ``first`` to
+        ``end`` - 1 of ``stream`` (whose columns, with ``t``, are ``data``) as
+        :meth:`process` would one at a time: the motion input's steps
+        (:meth:`~indoorloc.fusion.motion_input.MotionInput.run`) and the predictions
+        (:func:`~indoorloc.fusion.ekf.kernels.advance_run`) for each run in one call
+        each. A message out of the ordinary (not finite, late, a gap, the first count)
+        goes through :meth:`process`, built by ``message(k)``.
+
+        ``run`` returns (used, rows): whether each message was used, and the estimate
+        row (:meth:`estimate_row`) after each.
+        """
+        samples = self.motion.samples(stream, data)
+        ok = np.ones(len(samples.t), dtype=bool)
+        for col in data.values():
+            if col.dtype.kind == "f":
+                ok &= np.isfinite(col)
+            elif col.dtype.kind not in "iub":
+                ok[:] = False  # a non-numeric column: the per-message test
+        bad_at = np.flatnonzero(~ok)
+        next_bad = np.r_[bad_at, len(ok)][np.searchsorted(bad_at, np.arange(len(ok)))].tolist()
+        t_list, kf = samples.t_list, self.kf
+
+        def run(first: int, end: int, message) -> tuple:
+            used = np.ones(end - first, dtype=bool)
+            rows = np.empty((end - first, 9))
+            track = np.empty((end - first, 4))
+            k = first
+            while k < end:
+                n = 0
+                if t_list[k] >= self.t_s - LATE_TOLERANCE_S:
+                    n, steps = self.motion.run(samples, k, min(end, next_bad[k]))
+                if n:
+                    a, b = k - first, k - first + n
+                    dt, dP, w_wheels, travel, still, stepped = steps
+                    self._travel_m += kernels.advance_run(
+                        kf.x, kf.P, self._F, self._Q, self._A, self._cfg, samples.t[k : k + n],
+                        dt, dP, w_wheels, travel, stepped, still, self._w_gyro, self._t_gyro,
+                        self._odo, rows[a:b], track[a:b],
+                    )  # fmt: skip
+                    self._x = kf.x[:4].tolist()
+                    self._t_pred = self.motion._t_step
+                    if self._track is not None:
+                        self._track.extend(map(tuple, track[a:b][stepped].tolist()))
+                    self.t_s = max(self.t_s, t_list[k + n - 1])
+                    k += n
+                if k < end:  # out of the ordinary: one message the usual way
+                    used[k - first] = self.process(message(k))
+                    rows[k - first] = self.estimate_row()
+                    k += 1
+            return used, rows
+
+        return run
 
     def _predict_filterpy(self, dt: float, dP: float, w: float, gyro: bool, q_th: float) -> None:
         """:meth:`_predict` through filterpy: :func:`unicycle_step` (with the gyro scale
@@ -547,35 +460,11 @@ class EKF(Estimator):
         self._x = self.kf.x[:4].tolist()
 
     def _zero_rate_update(self, t_s: float, w_rad_s: float) -> None:
-        """At standstill the gyro reads its bias: z = w, h(x) = b, H = e_3 (scalar update).
-
-        For a scalar measurement with the optimal gain the Joseph form reduces exactly to
-        P - c c^T / S (c = P e_3); that form is symmetric by construction.
-        """
-        if self.dense:
-            H = np.zeros((1, 4))
-            H[0, 3] = 1.0
-            R = np.array([[self.params.gyro_sample_std_rad_s**2]])
-            self._update(t_s, "gyro", np.array([w_rad_s - self.kf.x[3]]), H, R)
-            return
-        r = self.params.gyro_sample_std_rad_s**2
-        p00, p01, p02, p03, p11, p12, p13, p22, p23, p33 = self._p
-        S = p33 + r
-        y = w_rad_s - self._x[3]
-        nis = y * y / S
-        ok = nis <= self._gates[1]
-        self.nis_log.append((t_s, "gyro", nis, 1, ok))
-        if not ok:
-            return
-        g = y / S
-        x = self._x
-        self._x = [x[0] + p03 * g, x[1] + p13 * g, _wrap(x[2] + p23 * g), x[3] + p33 * g]
-        k = 1.0 / S
-        self._p = (
-            p00 - p03 * p03 * k, p01 - p03 * p13 * k, p02 - p03 * p23 * k, p03 - p03 * p33 * k,
-            p11 - p13 * p13 * k, p12 - p13 * p23 * k, p13 - p13 * p33 * k,
-            p22 - p23 * p23 * k, p23 - p23 * p33 * k, p33 - p33 * p33 * k,
-        )  # fmt: skip
+        """At standstill the gyro reads its bias: z = w, h(x) = b, H = e_3 (scalar update)."""
+        H = np.zeros((1, 4))
+        H[0, 3] = 1.0
+        R = np.array([[self.params.gyro_sample_std_rad_s**2]])
+        self._update(t_s, "gyro", np.array([w_rad_s - self.kf.x[3]]), H, R)
 
     # --- absolute updates ----------------------------------------------------------------
     def _fix_due(self) -> bool:
@@ -597,6 +486,7 @@ class EKF(Estimator):
             return False
         for b in self.blocks:  # before the prediction: a block may rescale its states
             d = b.before_beacon(self, d)
+        self._cfg = model_config(self.params, self.blocks)  # a rescaled block's spread
         p = self.params
         (px, py, pth), H = self._beacon_prediction()
         R = self._beacon_R(d, px, py)
@@ -656,8 +546,6 @@ class EKF(Estimator):
     def _beacon_prediction(self):
         """Predicted beacon reading (x, y, theta) and H, with the blocks' errors."""
         pred, H = beacon_model(self._x, self.beacon_mount)
-        if not self.dense:
-            return pred, H
         H = _pad(H, self.n_state)
         for b in self.blocks:
             pred, H = b.beacon(self.kf.x, pred, H)
@@ -743,44 +631,26 @@ class EKF(Estimator):
     def _landmark_prediction(self, lm):
         """Predicted (range, bearing) of landmark ``lm`` and H, with the blocks' errors."""
         pred, H = landmark_model(self._x, self.landmark_mount, lm)
-        if not self.dense:
-            return pred, H
         H = _pad(H, self.n_state)
         for b in self.blocks:
             pred, H = b.landmark(self.kf.x, pred, H, lm)
         return pred, H
 
     def _update(self, t_s: float, stream: str, innov, H, R) -> bool:
-        """Gated Joseph-form update with innovation ``innov`` (angles already wrapped)."""
+        """Gated Joseph-form update with innovation ``innov`` (angles already wrapped):
+        :func:`~indoorloc.fusion.ekf.kernels.update`."""
         if self.filterpy:
             return self._update_filterpy(t_s, stream, innov, H, R)
-        if self.dense:
-            P, H = self.kf.P, _pad(H, self.n_state)
-        else:
-            P = self.P
-        PHt = P @ H.T
-        S = H @ PHt + R
-        Sinv = _inv_small(S)
-        nis = float(innov @ Sinv @ innov)
-        dof = len(innov)
-        ok = nis <= self._gates[dof]
+        kf, dof = self.kf, len(innov)
+        gate = self._gates[dof]
+        H = _pad(np.asarray(H, dtype=float), self.n_state)
+        innov, R = np.asarray(innov, dtype=float), np.asarray(R, dtype=float)
+        nis = kernels.update(kf.x, kf.P, innov, H, R, gate)
+        ok = nis <= gate
         self.nis_log.append((t_s, stream, nis, dof, ok))
-        if not ok:
-            return False
-        K = PHt @ Sinv
-        dx = K @ innov
-        IKH = self._I - K @ H
-        P = IKH @ P @ IKH.T + K @ R @ K.T
-        if self.dense:
-            x = self.kf.x + dx
-            x[2] = _wrap(x[2])
-            self.kf.x, self.kf.P = x, 0.5 * (P + P.T)
-            self._x = x[:4].tolist()
-            return True
-        x = self._x
-        self._x = [x[0] + dx[0], x[1] + dx[1], _wrap(x[2] + dx[2]), x[3] + dx[3]]
-        self._set_P(P)
-        return True
+        if ok:
+            self._x = kf.x[:4].tolist()
+        return ok
 
     def _update_filterpy(self, t_s: float, stream: str, innov, H, R) -> bool:
         """:meth:`_update` through filterpy (its Joseph form); H may leave out the

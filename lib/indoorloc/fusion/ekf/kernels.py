@@ -1,0 +1,299 @@
+"""The EKF's array path, compiled: prediction, a run of predictions, the gated update.
+
+Why numba: at the EKF's size (4 to 15 states) the arithmetic of a step is a few
+hundred flops, well under a microsecond, while numpy spends about a microsecond on
+each call it makes; a prediction through numpy made some twenty of them, and the filter
+ran at about 10k messages a second. Compiled, a step costs what its arithmetic costs,
+and a whole run of motion messages (:func:`advance_run`) is one call. These kernels are
+the only implementation of the array path; ``dense=True`` (filterpy, with the model
+functions of :mod:`~indoorloc.fusion.ekf.models` and the blocks' hooks of
+:mod:`~indoorloc.fusion.ekf.options`) is the reference the tests hold them to.
+
+The filter's settings and its built-in state blocks reach the kernels as one float
+array ``cfg``, laid out by the ``C_*`` indices below (:func:`model_config` writes it;
+a block that is absent has index -1).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+__all__ = ["advance_run", "dead_reckon", "heading_input", "model_config", "predict", "update"]
+
+TWO_PI = 2.0 * math.pi
+
+# cfg layout: the motion noise of EKFParams, then each built-in block's index and settings
+C_TRAVEL_M, C_LATERAL_M, C_TRAVEL_S, C_BIAS_RW = 0, 1, 2, 3
+C_GYRO_RATE, C_GYRO_SCALE_RAD, C_WHEEL_M, C_WHEEL_RAD, C_WHEEL_S, C_GYRO_TIMEOUT = range(4, 10)
+C_GS, C_GS_TAU, C_GS_STD = 10, 11, 12  # gyro_scale (Eq. 10-11)
+C_ODO, C_ODO_RW = 13, 14  # odometry_scales
+C_BE, C_BE_CORR, C_BE_SXY, C_BE_STH, C_BE_OFFSET_RW = 15, 16, 17, 18, 19  # beacon_error
+N_CFG = 20
+
+KERNEL_BLOCKS = ("gyro_scale", "odometry_scales", "beacon_error", "beacon_geometry")
+"""Built-in blocks the kernels carry (``beacon_geometry`` has no dynamics)."""
+
+
+def model_config(params, blocks) -> np.ndarray:
+    """``cfg`` for the kernels: :class:`EKFParams`' motion noise and the blocks' settings."""
+    p = params
+    cfg = np.full(N_CFG, -1.0)
+    cfg[:10] = (
+        p.travel_var_m2_per_m,
+        p.lateral_var_m2_per_m,
+        p.travel_var_m2_per_s,
+        p.bias_rw_var_rad2_s3,
+        p.gyro_rate_var_rad2_s,
+        p.gyro_scale_var_per_rad,
+        p.wheel_heading_var_rad2_per_m,
+        p.wheel_heading_var_rad2_per_rad,
+        p.wheel_heading_var_rad2_per_s,
+        p.gyro_timeout_s,
+    )
+    for b in blocks:
+        bp = b.params
+        if b.name == "gyro_scale":
+            cfg[C_GS : C_GS_STD + 1] = (b.index, bp.time_constant_s, bp.std)
+        elif b.name == "odometry_scales":
+            cfg[C_ODO : C_ODO_RW + 1] = (b.index, bp.rw_var_per_m)
+        elif b.name == "beacon_error":
+            sxy, sth = getattr(b, "slow_std", (0.0, 0.0))  # set by the block's prior
+            cfg[C_BE : C_BE_OFFSET_RW + 1] = (
+                b.index, bp.corr_length_m, sxy, sth, bp.offset_rw_var_s
+            )  # fmt: skip
+    return cfg
+
+
+@njit(cache=True)
+def _wrap(a):
+    return (a + math.pi) % TWO_PI - math.pi
+
+
+@njit(cache=True)
+def predict(x, P, F, Q, A, cfg, dt, dP, w, gyro, q_th):
+    """One prediction in place: the blocks' inputs, the mid-point unicycle step with the
+    gyro model (Eq. 3-7, 9-11: :func:`~indoorloc.fusion.ekf.models.unicycle_step`), its
+    noise (:func:`~indoorloc.fusion.ekf.models.process_noise`), each block's dynamics,
+    then P <- F P F^T + Q. ``F`` is left holding the step's Jacobian (the smoother reads
+    it); ``Q`` and ``A`` are scratch (n, n)."""
+    n = x.shape[0]
+    i_gs, i_odo, i_be = int(cfg[C_GS]), int(cfg[C_ODO]), int(cfg[C_BE])
+    dP_in, w_in = dP, w
+    if i_odo >= 0:  # odometry_scales: travel k_v dP, the wheels' turn k_w w
+        dP_in = x[i_odo] * dP
+        if not gyro:
+            w_in = x[i_odo + 1] * w
+    th, bias = x[2], x[3]
+    sc = x[4] if i_gs >= 0 else 0.0
+    if gyro:  # heading increment (w - b) / (1 + s) dt and its derivatives by b and s
+        k = 1.0 / (1.0 + sc)
+        rate = (w_in - bias) * k
+        dth, f_b, f_s = rate * dt, -dt * k, -rate * dt * k
+    else:
+        dth, f_b, f_s = w_in * dt, 0.0, 0.0
+    m = th + 0.5 * dth
+    c, s = math.cos(m), math.sin(m)
+    dx, dy = dP_in * c, dP_in * s
+    gx, gy = -0.5 * dy, 0.5 * dx  # d(x, y) / d(heading increment)
+    for r in range(n):
+        for q in range(n):
+            F[r, q] = 0.0
+            Q[r, q] = 0.0
+        F[r, r] = 1.0
+    F[0, 2], F[1, 2] = -dy, dx
+    F[0, 3], F[1, 3], F[2, 3] = gx * f_b, gy * f_b, f_b
+    th_new = _wrap(th + dth)
+    if i_gs >= 0:  # Eq. 11: a Gauss-Markov scale error, the fifth state
+        phi = math.exp(-dt / cfg[C_GS_TAU])
+        F[0, 4], F[1, 4], F[2, 4], F[4, 4] = gx * f_s, gy * f_s, f_s, phi
+        x[4] = phi * sc
+        Q[4, 4] = cfg[C_GS_STD] ** 2 * (1.0 - phi * phi)
+    # along/cross-track travel noise rotated to the room, heading noise through g
+    qa = cfg[C_TRAVEL_M] * abs(dP_in) + (cfg[C_TRAVEL_S] * dt if dP_in != 0.0 else 0.0)
+    ql = cfg[C_LATERAL_M] * abs(dP_in)
+    Q[0, 0] = qa * c * c + ql * s * s + q_th * gx * gx
+    Q[0, 1] = Q[1, 0] = (qa - ql) * c * s + q_th * gx * gy
+    Q[0, 2] = Q[2, 0] = q_th * gx
+    Q[1, 1] = qa * s * s + ql * c * c + q_th * gy * gy
+    Q[1, 2] = Q[2, 1] = q_th * gy
+    Q[2, 2] = q_th
+    Q[3, 3] = cfg[C_BIAS_RW] * dt
+    if i_odo >= 0:
+        i = i_odo
+        mo = th + 0.5 * _wrap(th_new - th)
+        F[0, i], F[1, i] = dP * math.cos(mo), dP * math.sin(mo)  # d(x, y)/d k_v
+        if not gyro:  # the turn k_w w dt enters like heading noise
+            F[0, i + 1], F[1, i + 1], F[2, i + 1] = gx * w * dt, gy * w * dt, w * dt
+        Q[i, i] = Q[i + 1, i + 1] = cfg[C_ODO_RW] * abs(dP)
+    if i_be >= 0:  # slow errors decay with travel, offsets walk slowly
+        i = i_be
+        phi = math.exp(-abs(dP) / cfg[C_BE_CORR])
+        for j in range(3):
+            F[i + j, i + j] = phi
+            x[i + j] *= phi
+        Q[i, i] = Q[i + 1, i + 1] = cfg[C_BE_SXY] ** 2 * (1.0 - phi * phi)
+        Q[i + 2, i + 2] = cfg[C_BE_STH] ** 2 * (1.0 - phi * phi)
+        for j in range(3, 6):
+            Q[i + j, i + j] = cfg[C_BE_OFFSET_RW] * dt
+    x[0], x[1], x[2] = x[0] + dx, x[1] + dy, th_new
+    # P <- F P F^T + Q
+    for r in range(n):
+        for q in range(n):
+            acc = 0.0
+            for k2 in range(n):
+                acc += F[r, k2] * P[k2, q]
+            A[r, q] = acc
+    for r in range(n):
+        for q in range(n):
+            acc = 0.0
+            for k2 in range(n):
+                acc += A[r, k2] * F[q, k2]
+            P[r, q] = acc + Q[r, q]
+
+
+@njit(cache=True)
+def heading_input(cfg, t, dt, dP, w_wheels, still, bias, w_gyro, t_gyro):
+    """The heading input of one step: (gyro?, rate, its variance q_th). At standstill no
+    turn; with a gyro sample younger than ``gyro_timeout_s`` its raw rate (the bias is
+    the filter's, Eq. 9); else the wheels' yaw rate (Eq. 7-8)."""
+    if still:
+        return False, 0.0, 0.0
+    if not math.isnan(w_gyro) and t - t_gyro <= cfg[C_GYRO_TIMEOUT]:
+        return True, w_gyro, (cfg[C_GYRO_RATE] + cfg[C_GYRO_SCALE_RAD] * abs(w_gyro - bias)) * dt
+    q = cfg[C_WHEEL_M] * abs(dP) + cfg[C_WHEEL_RAD] * abs(w_wheels * dt) + cfg[C_WHEEL_S] * dt
+    return False, w_wheels, q
+
+
+@njit(cache=True)
+def dead_reckon(odo, t, dt, dP, w, gyro, bias):
+    """The dead-reckoned track ``odo`` (t, x, y, theta) one step on, in place: the
+    prediction's increments, free of update jumps (for fixes stamped late)."""
+    dth = (w - bias) * dt if gyro else w * dt
+    m = odo[3] + 0.5 * dth
+    odo[1] += dP * math.cos(m)
+    odo[2] += dP * math.sin(m)
+    odo[0], odo[3] = t, odo[3] + dth
+
+
+@njit(cache=True)
+def advance_run(x, P, F, Q, A, cfg, t, dt, dP, w_wheels, travel, stepped, still,
+                w_gyro, t_gyro, odo, rows, track):  # fmt: skip
+    """Predict through a run of motion messages at times ``t`` (the motion input's
+    steps ``dt``, ``dP``, ``w_wheels``, ``travel``, ``still``; ``stepped`` False where no
+    time passed) and write each message's estimate row (x, y, theta, the six entries of
+    P's pose block) into ``rows``. ``odo`` (t, x, y, theta) is the dead-reckoned track,
+    each step's end written to ``track``. Returns the travel of the run (summed in order)."""
+    total = 0.0
+    for k in range(t.shape[0]):
+        if stepped[k]:
+            total += travel[k]
+            gyro, w, q_th = heading_input(
+                cfg, t[k], dt[k], dP[k], w_wheels[k], still[k], x[3], w_gyro, t_gyro
+            )
+            dead_reckon(odo, t[k], dt[k], dP[k], w, gyro, x[3])
+            predict(x, P, F, Q, A, cfg, dt[k], dP[k], w, gyro, q_th)
+        track[k, :] = odo
+        rows[k, 0], rows[k, 1], rows[k, 2] = x[0], x[1], x[2]
+        rows[k, 3], rows[k, 4], rows[k, 5] = P[0, 0], P[0, 1], P[0, 2]
+        rows[k, 6], rows[k, 7], rows[k, 8] = P[1, 1], P[1, 2], P[2, 2]
+    return total
+
+
+@njit(cache=True)
+def _inverse(S):
+    m = S.shape[0]
+    out = np.empty_like(S)
+    if m == 1:
+        out[0, 0] = 1.0 / S[0, 0]
+    elif m == 2:
+        a, b, c, d = S[0, 0], S[0, 1], S[1, 0], S[1, 1]
+        det = a * d - b * c
+        out[0, 0], out[0, 1], out[1, 0], out[1, 1] = d / det, -b / det, -c / det, a / det
+    else:  # 3x3 by cofactors
+        a, b, c = S[0, 0], S[0, 1], S[0, 2]
+        d, e, f = S[1, 0], S[1, 1], S[1, 2]
+        g, h, i = S[2, 0], S[2, 1], S[2, 2]
+        A_, B_, C_ = e * i - f * h, f * g - d * i, d * h - e * g
+        det = a * A_ + b * B_ + c * C_
+        out[0, 0], out[0, 1], out[0, 2] = A_ / det, (c * h - b * i) / det, (b * f - c * e) / det
+        out[1, 0], out[1, 1], out[1, 2] = B_ / det, (a * i - c * g) / det, (c * d - a * f) / det
+        out[2, 0], out[2, 1], out[2, 2] = C_ / det, (b * g - a * h) / det, (a * e - b * d) / det
+    return out
+
+
+@njit(cache=True)
+def update(x, P, innov, H, R, gate):
+    """Gated Joseph-form update in place (innovation ``innov``, angles wrapped; 1 to 3
+    rows): returns the NIS; x and P change only when it is inside ``gate``. Loops, not
+    BLAS: at this size a call costs more than the arithmetic."""
+    n, m = x.shape[0], innov.shape[0]
+    PHt = np.zeros((n, m))
+    for r in range(n):
+        for c in range(m):
+            acc = 0.0
+            for k in range(n):
+                acc += P[r, k] * H[c, k]
+            PHt[r, c] = acc
+    S = R.copy()
+    for r in range(m):
+        for c in range(m):
+            acc = 0.0
+            for k in range(n):
+                acc += H[r, k] * PHt[k, c]
+            S[r, c] += acc
+    Sinv = _inverse(S)
+    nis = 0.0
+    for r in range(m):
+        for c in range(m):
+            nis += innov[r] * Sinv[r, c] * innov[c]
+    if not nis <= gate:
+        return nis
+    K = np.zeros((n, m))
+    for r in range(n):
+        for c in range(m):
+            acc = 0.0
+            for k in range(m):
+                acc += PHt[r, k] * Sinv[k, c]
+            K[r, c] = acc
+    IKH = np.eye(n)  # I - K H
+    for r in range(n):
+        for c in range(n):
+            acc = 0.0
+            for k in range(m):
+                acc += K[r, k] * H[k, c]
+            IKH[r, c] -= acc
+    KR = np.zeros((n, m))
+    for r in range(n):
+        for c in range(m):
+            acc = 0.0
+            for k in range(m):
+                acc += K[r, k] * R[k, c]
+            KR[r, c] = acc
+    A = np.zeros((n, n))  # (I - K H) P
+    for r in range(n):
+        for c in range(n):
+            acc = 0.0
+            for k in range(n):
+                acc += IKH[r, k] * P[k, c]
+            A[r, c] = acc
+    Pn = np.zeros((n, n))  # A (I - K H)^T + K R K^T
+    for r in range(n):
+        for c in range(n):
+            acc = 0.0
+            for k in range(n):
+                acc += A[r, k] * IKH[c, k]
+            for k in range(m):
+                acc += KR[r, k] * K[c, k]
+            Pn[r, c] = acc
+    for r in range(n):
+        acc = 0.0
+        for k in range(m):
+            acc += K[r, k] * innov[k]
+        x[r] += acc
+        for c in range(n):
+            P[r, c] = 0.5 * (Pn[r, c] + Pn[c, r])
+    x[2] = _wrap(x[2])
+    return nis

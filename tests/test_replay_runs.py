@@ -1,0 +1,173 @@
+"""The compiled array path: runs of motion messages in one call, every block, the monitor.
+
+:func:`~indoorloc.fusion.localize` hands an estimator with a ``run_stream`` each run of
+consecutive motion messages at once (:meth:`EKF.runs`); the EKF's predictions and
+updates are compiled kernels (:mod:`indoorloc.fusion.ekf.kernels`). Both must give what
+the message-by-message replay and filterpy's EKF (``dense=True``) give.
+"""
+
+from __future__ import annotations
+
+import math
+import warnings
+from dataclasses import replace
+
+import numpy as np
+import pytest
+from synthetic import SyntheticRun, make_log
+
+from indoorloc.experiments.consistent_filter import STOPS, held_out_log, matched_log
+from indoorloc.fusion import DEFAULT_METHOD, localize, make
+from indoorloc.fusion.ekf import EKF
+from indoorloc.fusion.motion_input import MotionInput
+from indoorloc.fusion.recommended import NORTHSTAR_BLOCKS
+from indoorloc.logs import Log
+from indoorloc.robot import PIONEER_3DX
+
+
+def _one_at_a_time(est):
+    """``est`` replayed message by message (no runs)."""
+    est.run_stream = lambda *args: None
+    return est
+
+
+def _odd_wheels(log: Log, with_gyro: bool) -> Log:
+    """``log`` with what the motion input must meet: a 2 s gap, stamps repeated, one
+    sample not finite; without the gyro the wheel messages come in long runs."""
+    w = log.wheels.copy()
+    t = w.t.to_numpy().copy()
+    t[30:-1:25] = t[29:-2:25]  # a stamp repeated
+    w["t"] = t
+    w = w[~((w.t > 4.0) & (w.t < 6.0))].reset_index(drop=True)
+    col = "v_left" if "v_left" in w else "ticks_left"
+    w[col] = w[col].astype(float)
+    w.loc[len(w) // 2, col] = math.nan
+    streams = {**log.streams, "wheels": w}
+    if not with_gyro:
+        streams.pop("gyro")
+    return Log(log.meta, streams)
+
+
+def _odometry(log: Log) -> Log:
+    """``log`` with body velocities instead of wheel speeds."""
+    w, half = log.wheels, 0.5 * PIONEER_3DX.wheelbase_m
+    v = 0.5 * (w.v_left + w.v_right)
+    omega = (w.v_right - w.v_left) / (2.0 * half)
+    streams = {k: f for k, f in log.streams.items() if k != "wheels"}
+    return Log(log.meta, {**streams, "odometry": w[["t"]].assign(v=v, omega=omega)})
+
+
+@pytest.mark.parametrize("layout", ["speeds", "ticks", "odometry"])
+@pytest.mark.parametrize("with_gyro", [False, True])
+@pytest.mark.parametrize("blocks", [(), ("odometry_scales",)])
+def test_runs_equal_the_message_by_message_replay(layout, with_gyro, blocks):
+    run = SyntheticRun(wheel_layout="ticks" if layout == "ticks" else "speeds", beacon_every=5)
+    log = make_log(run)
+    log = _odometry(log) if layout == "odometry" else log
+    if layout != "odometry":
+        log = _odd_wheels(log, with_gyro)
+    elif not with_gyro:
+        log = Log(log.meta, {k: f for k, f in log.streams.items() if k != "gyro"})
+    ests = [make("ekf", log, blocks=blocks), _one_at_a_time(make("ekf", log, blocks=blocks))]
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)  # the sample that is not finite
+        a, b = (localize(log, e) for e in ests)
+    assert ests[0].run_stream() is not None and ests[1].run_stream() is None
+    assert a.shape == b.shape and len(a) > 80
+    assert np.abs(a.to_numpy() - b.to_numpy()).max() < 1e-12
+    fast, slow = ests
+    assert np.abs(fast.kf.x - slow.kf.x).max() < 1e-12
+    assert np.abs(fast.P - slow.P).max() < 1e-15
+    assert fast._travel_m == pytest.approx(slow._travel_m, abs=1e-12)
+    assert [r[:2] for r in fast.nis_log] == [r[:2] for r in slow.nis_log]
+    assert len(fast.rejected) == len(slow.rejected) == (layout != "odometry")
+
+
+def _with_reference_filter(rec):
+    """The recommended estimator ``rec`` with its filter run through filterpy."""
+    f = rec.filter
+    ref = EKF(rec.robot, rec.meta, f.params, f.landmarks, blocks=[b.params for b in f.blocks],
+              dense=True)  # fmt: skip
+    ref.name = f.name
+    rec.filter, rec.late, rec.rejected = ref, ref.late, ref.rejected
+    return rec
+
+
+def _kidnapped_northstar_log() -> Log:
+    """Northstar fixes and landmarks, carried away at 20 s, a wheel gap at 40 s."""
+    cfg = replace(STOPS, duration_s=60.0, kidnap_at_s=20.0, landmark_period_s=0.5,
+                  beacon_latency_s=0.05)  # fmt: skip
+    log = matched_log(np.random.default_rng(3), cfg)
+    w = log.wheels
+    gap = (w.t > 40.0) & (w.t < 41.5)
+    return Log(log.meta, {**log.streams, "wheels": w[~gap].reset_index(drop=True)})
+
+
+@pytest.mark.parametrize(
+    "log_fn",
+    [_kidnapped_northstar_log, lambda: held_out_log(1, duration_s=120.0)],
+    ids=["northstar", "landmarks"],
+)
+def test_the_default_equals_its_filter_through_filterpy(log_fn):
+    """The recommended estimator with every block it chose on (Northstar's
+    odometry_scales, beacon_errors, beacon_geometry, fix_thinning with a fix latency;
+    the laser's odometry_scales and range_scale), its health monitor's inflations and
+    resets included: compiled runs and kernels give filterpy's estimates to 1e-9."""
+    log = log_fn()
+    fast = make(DEFAULT_METHOD, log)
+    ref = _with_reference_filter(make(DEFAULT_METHOD, log))
+    assert fast.filter.run_stream(fast.streams_available) == "wheels"
+    assert ref.run_stream() is None and ref.filter.filterpy and not fast.filter.filterpy
+    a, b = localize(log, fast), localize(log, ref)
+    assert len(a) == len(b) > 1000
+    assert (a["health"] == b["health"]).all()
+    num = [c for c in a.columns if c != "health"]
+    assert np.abs(a[num].to_numpy() - b[num].to_numpy()).max() < 1e-9
+    assert np.abs(fast.filter.kf.x - ref.filter.kf.x).max() < 1e-9
+    assert [(e.t_s, e.action) for e in fast.monitor.events] == [
+        (e.t_s, e.action) for e in ref.monitor.events
+    ]
+    if log.beacon is not None:
+        assert fast.blocks == NORTHSTAR_BLOCKS
+        assert fast.filter.resets >= 1 and fast.filter.fixes_skipped > 0
+        assert (a["health"] == "reset").any()
+    else:
+        assert fast.blocks == ("odometry_scales", "range_scale")
+
+
+def test_the_default_inflates_alike_on_both_paths():
+    """A kidnapping seen only by landmarks: the monitor inflates (no fix to reset to),
+    on the compiled path as through filterpy."""
+    cfg = replace(STOPS, duration_s=60.0, kidnap_at_s=20.0, kidnap_to=(1.5, 1.0, 0.5),
+                  beacon_period_s=0.0, landmark_period_s=0.2)  # fmt: skip
+    log = matched_log(np.random.default_rng(0), cfg)
+    fast = make(DEFAULT_METHOD, log)
+    ref = _with_reference_filter(make(DEFAULT_METHOD, log))
+    a, b = localize(log, fast), localize(log, ref)
+    assert (a["health"] == "inflated").sum() >= 1
+    assert (a["health"] == b["health"]).all()
+    num = [c for c in a.columns if c != "health"]
+    assert np.abs(a[num].to_numpy() - b[num].to_numpy()).max() < 1e-9
+
+
+def test_a_run_of_samples_is_the_samples_one_by_one():
+    """MotionInput.run over a stream's samples gives the steps of wheels() then step()."""
+    log = make_log(SyntheticRun(wheel_layout="ticks"))
+    w = log.wheels
+    data = {c: w[c].to_numpy() for c in w.columns}
+    rows = w.to_dict("records")
+    one, batch = MotionInput(PIONEER_3DX), MotionInput(PIONEER_3DX)
+    for m in (one, batch):
+        m.reset(0.0)
+        m.wheels(rows[0]["t"], rows[0])  # the first count: a reference only
+    expected = []
+    for r in rows[1:]:
+        one.wheels(r["t"], r)
+        expected.append(one.step(r["t"]))
+    samples = batch.samples("wheels", data)
+    n, steps = batch.run(samples, 1, len(rows))
+    assert n == len(rows) - 1
+    got = np.column_stack(steps[:5])
+    assert np.array_equal(got, np.array(expected, dtype=float))
+    assert batch.t_sample_s == one.t_sample_s and batch._t_step == one._t_step
+    assert (batch.v_m_s, batch.w_rad_s, batch._ticks) == (one.v_m_s, one.w_rad_s, one._ticks)
