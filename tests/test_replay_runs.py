@@ -13,14 +13,25 @@ import warnings
 from dataclasses import replace
 
 import numpy as np
+import pandas as pd
 import pytest
 from synthetic import SyntheticRun, make_log
 
 from indoorloc.experiments.consistent_filter import STOPS, held_out_log, matched_log
 from indoorloc.fusion import DEFAULT_METHOD, localize, make
-from indoorloc.fusion.ekf import EKF
+from indoorloc.fusion.base import COV_COLUMNS
+from indoorloc.fusion.ekf import (
+    EKF,
+    SCALE_EKF_PARAMS,
+    process_noise,
+    unicycle_mean,
+    unicycle_step,
+)
 from indoorloc.fusion.motion_input import MotionInput
 from indoorloc.fusion.recommended import NORTHSTAR_BLOCKS
+from indoorloc.fusion.smoother import smooth
+from indoorloc.fusion.ukf import UKF, _state_mean
+from indoorloc.geometry import wrap_angle
 from indoorloc.logs import Log
 from indoorloc.robot import PIONEER_3DX
 
@@ -171,3 +182,72 @@ def test_a_run_of_samples_is_the_samples_one_by_one():
     assert np.array_equal(got, np.array(expected, dtype=float))
     assert batch.t_sample_s == one.t_sample_s and batch._t_step == one._t_step
     assert (batch.v_m_s, batch.w_rad_s, batch._ticks) == (one.v_m_s, one.w_rad_s, one._ticks)
+
+
+@pytest.mark.parametrize("gyro", [False, True])
+def test_the_compiled_ukf_prediction_is_the_sigma_point_prediction(gyro):
+    """kernels.ukf_predict against filterpy's sigma points moved by unicycle_mean, their
+    circular mean and wrapped spread, plus process_noise: near the heading's wrap."""
+    ukf = UKF()
+    ukf.start(0.0, (0.3, -0.2, 3.1))
+    A = np.random.default_rng(1).normal(size=(4, 4))
+    ukf.kf.P = 1e-3 * (A @ A.T + np.eye(4))
+    ukf.kf.x[3] = 0.01
+    x, P = ukf.kf.x.copy(), ukf.kf.P.copy()
+    dt, dP, w, q_th = 0.02, 0.004, 0.8, 1e-6
+    pts = ukf.kf.points_fn
+    sig = unicycle_mean(pts.sigma_points(x, P), dt, dP, w, gyro)
+    mean = _state_mean(sig, pts.Wm)
+    d = sig - mean
+    d[:, 2] = wrap_angle(d[:, 2])
+    x_new, _, g_th = unicycle_step(x, dt, dP, w, gyro)
+    P_ref = (d * pts.Wc[:, None]).T @ d + process_noise(ukf.params, x, x_new, dt, dP, q_th, g_th)
+    ukf._predict(dt, dP, w, gyro, q_th)
+    assert abs(wrap_angle(ukf.kf.x[2] - mean[2])) < 1e-12
+    assert np.abs(ukf.kf.x[[0, 1, 3]] - mean[[0, 1, 3]]).max() < 1e-12
+    assert np.abs(ukf.kf.P - 0.5 * (P_ref + P_ref.T)).max() < 1e-14
+
+
+def test_the_ukf_runs_equal_its_message_by_message_replay():
+    log = held_out_log(2, duration_s=60.0)
+    fast, slow = make("ukf", log), _one_at_a_time(make("ukf", log))
+    a, b = localize(log, fast), localize(log, slow)
+    assert fast.run_stream() == "wheels" and len(a) == len(b) > 1000
+    assert np.abs(a.to_numpy() - b.to_numpy()).max() < 1e-12
+
+
+def _rts_reference(est) -> np.ndarray:
+    """The RTS recursion in numpy over the steps ``est`` recorded (Bar-Shalom Sec. 8.6)."""
+    t, x, P, F = (np.concatenate([np.asarray(c[k]) for c in est.recorded]) for k in range(4))
+    post_x = [*x[1:, 0], est.kf.x]
+    post_P = [*P[1:, 0], est.kf.P]
+    xs, Ps = post_x[-1].copy(), post_P[-1].copy()
+    out = np.empty((len(t), 10))
+    for j in range(len(t) - 1, -1, -1):
+        if j < len(t) - 1:
+            C = np.linalg.solve(P[j + 1, 1], F[j + 1] @ post_P[j]).T
+            d = xs - x[j + 1, 1]
+            d[2] = wrap_angle(d[2])
+            xs = post_x[j] + C @ d
+            xs[2] = wrap_angle(xs[2])
+            Ps = post_P[j] + C @ (Ps - P[j + 1, 1]) @ C.T
+            Ps = 0.5 * (Ps + Ps.T)
+        out[j] = (t[j], *xs[:3], Ps[0, 0], Ps[0, 1], Ps[0, 2], Ps[1, 1], Ps[1, 2], Ps[2, 2])
+    return out
+
+
+def test_the_smoother_equals_the_rts_recursion_over_filterpy_steps():
+    """smooth() records the steps on the compiled runs and smooths in a kernel: the same
+    as the recursion in numpy over steps recorded through filterpy, message by message."""
+    log = held_out_log(3, duration_s=60.0)
+    ref = EKF(log.robot, log.meta, SCALE_EKF_PARAMS, log.landmarks, blocks=("odometry_scales",),
+              dense=True)  # fmt: skip
+    ref.recorded = []
+    localize(log, ref)
+    want = pd.DataFrame(_rts_reference(ref), columns=["t", "x", "y", "theta", *COV_COLUMNS])
+    want = want.drop_duplicates("t", keep="last").reset_index(drop=True)
+    got = smooth(log, "ekf_scale")
+    assert len(got) == len(want) > 2000
+    assert np.abs(got.to_numpy() - want.to_numpy()).max() < 1e-9
+    online = localize(log, "ekf_scale")
+    assert got.cov_xx.mean() < online.cov_xx.mean()  # both sides of every sighting

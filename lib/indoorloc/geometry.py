@@ -17,6 +17,7 @@ where that offset appears.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -43,6 +44,8 @@ def wrap_angle(angle_rad):
 
     Works on scalars and arrays; the result has the input's shape.
     """
+    if type(angle_rad) is float:  # the same floor modulo as np.mod, without numpy's round trip
+        return (angle_rad + math.pi) % (2.0 * math.pi) - math.pi
     wrapped = np.mod(np.asarray(angle_rad, dtype=float) + np.pi, 2.0 * np.pi) - np.pi
     return float(wrapped) if np.ndim(wrapped) == 0 else wrapped
 

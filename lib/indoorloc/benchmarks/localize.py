@@ -8,12 +8,17 @@ included), replay every message, build the estimate table. The baseline in the s
 run is filterpy's EKF (:class:`~indoorloc.fusion.ekf.FilterpyEKF`, method
 ``ekf_filterpy``) over the same log the same way. Each rate is the best of a few repeats;
 the default's first run is reported on its own (``localize_first_run_s``): in a fresh
-interpreter it loads the EKF's compiled kernels from numba's cache, or compiles them
-when there is none.
+interpreter it loads the EKF's compiled kernels from numba's cache. Without a cache (a
+fresh install) they are compiled first: ``localize_cold_start_s`` is a fresh interpreter
+with an empty cache running the default over a 2-minute log, imports included.
 """
 
 from __future__ import annotations
 
+import os
+import subprocess
+import sys
+import tempfile
 import time
 
 from ..experiments.consistent_filter import held_out_log
@@ -34,6 +39,21 @@ def _rate(log, method: str, repeats: int) -> tuple[float, float]:
     return n / min(walls), walls[0]
 
 
+COLD_START = """
+from indoorloc.experiments.consistent_filter import held_out_log
+from indoorloc.fusion import DEFAULT_METHOD, localize
+localize(held_out_log(0, duration_s=120.0), DEFAULT_METHOD)
+"""
+
+
+def _cold_start_s() -> float:
+    with tempfile.TemporaryDirectory() as cache:
+        env = {**os.environ, "NUMBA_CACHE_DIR": cache}
+        tic = time.perf_counter()
+        subprocess.run([sys.executable, "-c", COLD_START], check=True, env=env)
+        return time.perf_counter() - tic
+
+
 @register_bench("localize")
 def localize_rates(quick: bool = False) -> dict:
     log = held_out_log(0, duration_s=120.0 if quick else 1200.0)
@@ -45,6 +65,7 @@ def localize_rates(quick: bool = False) -> dict:
         ),
         "localize_messages_per_s": default,
         "localize_first_run_s": first_s,
+        "localize_cold_start_s": _cold_start_s(),
         "localize_filterpy_ekf_messages_per_s": filterpy,
         "localize_speedup_vs_filterpy": default / filterpy,
     }

@@ -287,12 +287,15 @@ def localize(
     used = np.zeros(n, dtype=bool)
     rank = np.zeros(n, dtype=np.int8)  # health code after each used message
     records: dict[int, list[dict]] = {}
+    columns: dict[str, np.ndarray] = {}  # of the run stream, whose records are not built
 
     def message(k: int) -> Message:
-        i = which_l[k]
+        i, r = which_l[k], where_l[k]
+        if names[i] == stream:  # one message out of a run
+            return Message(t_l[k], stream, {c: v[r].item() for c, v in columns.items()})
         if i not in records:
             records[i] = log.records(names[i])
-        return Message(t_l[k], names[i], records[i][where_l[k]])
+        return Message(t_l[k], names[i], records[i][r])
 
     t_l, which_l, where_l = t.tolist(), which.tolist(), where.tolist()
     stream = est.run_stream()
@@ -302,7 +305,8 @@ def localize(
         run_end = dict(zip(np.flatnonzero(edges == 1).tolist(),
                            np.flatnonzero(edges == -1).tolist(), strict=True))  # fmt: skip
         frame = log.streams[stream]
-        run = est.runs(stream, {c: frame[c].to_numpy() for c in frame.columns})
+        columns.update((c, frame[c].to_numpy()) for c in frame.columns)
+        run = est.runs(stream, columns)
     process, estimate_row = est.process, est.estimate_row
     k = 0
     while k < n:
@@ -311,8 +315,8 @@ def localize(
             shift = k - where_l[k]
             u, est_rows = run(where_l[k], where_l[j - 1] + 1, lambda r, d=shift: message(r + d))
             out[k:j, 1:], used[k:j] = est_rows, u
-            if take_health and u.any():
-                rank[k + np.flatnonzero(u)[-1]] = HEALTH_RANK[take_health()]
+            if take_health and u.any():  # the run's last used message
+                rank[k + len(u) - 1 - int(np.argmax(u[::-1]))] = HEALTH_RANK[take_health()]
             k = j
             continue
         if process(message(k)):

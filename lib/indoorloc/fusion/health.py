@@ -32,6 +32,7 @@ column (:func:`~indoorloc.fusion.base.localize`).
 
 from __future__ import annotations
 
+import math
 from collections import deque
 from dataclasses import dataclass
 
@@ -99,7 +100,7 @@ class HealthMonitor:
         w = self._windows.get(stream)
         if w is None:
             w = self._windows[stream] = deque(maxlen=self.params.window_n)
-        w.append(min(nis, self.gates[dof]) if np.isfinite(nis) else self.gates[dof])
+        w.append(min(nis, self.gates[dof]) if math.isfinite(nis) else self.gates[dof])
         if len(w) < self.params.window_n:
             return None
         median = sorted(w)[self.rank - 1]

@@ -270,7 +270,7 @@ class MotionInput:
         """Every sample of a motion stream (columns ``data``, with ``t``) as :meth:`wheels`
         or :meth:`odometry` reads it after the sample before it, in one pass over
         arrays: the per-sample view that :meth:`run` steps through."""
-        t = np.asarray(data["t"], dtype=float)
+        t = np.array(data["t"], dtype=float)  # a writable copy: one signature for the kernels
         dt = np.diff(t, prepend=np.nan)
         odd = ~(dt <= self.wheel_timeout_s)  # a gap (or the first sample)
         ticks = None
@@ -318,8 +318,11 @@ class MotionInput:
         if end <= first:
             return 0, None
         t_s = s.t[first:end]
-        t_step = np.maximum.accumulate(np.r_[self._t_step, t_s])
-        dt_step = t_s - t_step[:-1]
+        t_step = np.empty(end - first)  # the last step's time before each sample
+        t_step[0] = self._t_step
+        t_step[1:] = t_s[:-1]
+        np.maximum.accumulate(t_step, out=t_step)
+        dt_step = t_s - t_step
         stepped = dt_step > 0.0
         dt_step[~stepped] = 0.0
         last = end - 1
@@ -327,7 +330,7 @@ class MotionInput:
             self._ticks = (s.ticks[0][last], s.ticks[1][last])
         self._hold(s.t_list[last], s.dt_list[last], float(s.vl[last]), float(s.vr[last]),
                    float(s.du_l[last]), float(s.du_r[last]), bool(s.still[last]))  # fmt: skip
-        self._t_step = float(t_step[-1])
+        self._t_step = max(float(t_step[-1]), s.t_list[last])
         k = slice(first, end)
         travel, turn, wheels = s.v[k] * dt_step, s.w[k], s.abs_speed[k] * dt_step
         return end - first, (dt_step, travel, turn, wheels, s.still[k], stepped)

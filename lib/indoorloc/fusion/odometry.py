@@ -128,25 +128,27 @@ class _DeadReckoning(Estimator):
             calibration = Calibration.from_meta(self.meta) if self.calibrated else IDENTITY
         self.calibration = calibration
         self.motion: MotionInput | None = None
-        self._pose = np.zeros(3)
+        self._pose = (0.0, 0.0, 0.0)
 
     def start(self, t_s, pose0, cov0=None):
         self.t_s = float(t_s)
-        self._pose = np.asarray(pose0, dtype=float).copy()
+        self._pose = tuple(np.asarray(pose0, dtype=float).tolist())
         self.motion = MotionInput(self.robot, self.calibration, self.streams_available)
         self.motion.reset(self.t_s)
 
     @property
     def pose(self):
-        return self._pose.copy()
+        return np.array(self._pose)
+
+    def estimate_row(self) -> tuple[float, ...]:
+        return (*self._pose, *(math.nan,) * 6)  # no covariance kept
 
     def _advance(self, inc) -> bool:
         if inc is None:
             return False
         _, du_l, du_r = inc
-        self._pose = np.array(
-            arc_step(*self._pose, self.motion.travel(du_l, du_r), self.motion.turn(du_l, du_r))
-        )
+        m = self.motion
+        self._pose = arc_step(*self._pose, m.travel(du_l, du_r), m.turn(du_l, du_r))
         return True
 
     def on_wheels(self, t_s, data):

@@ -8,7 +8,9 @@ the smoother closes it from both ends. Rauch, Tung & Striebel 1965; the recursio
 Bar-Shalom et al. 2001, Sec. 8.6, with the heading wrapped in every difference.
 
 filterpy's ``rts_smoother`` takes one linear model for every step; here each step has
-its own Jacobian ``F`` and noise ``Q``, recorded as the filter runs.
+its own Jacobian ``F`` and noise ``Q``, recorded as the filter runs
+(:attr:`~indoorloc.fusion.ekf.EKF.recorded`), and the recursion is a compiled kernel
+(:func:`~indoorloc.fusion.ekf.kernels.rts_backward`).
 """
 
 from __future__ import annotations
@@ -18,7 +20,7 @@ import pandas as pd
 
 from ..logs import Log
 from .base import COV_COLUMNS, localize, make
-from .ekf import _wrap  # a float's wrap: geometry.wrap_angle's numpy round trip costs more
+from .ekf import kernels
 
 __all__ = ["smooth"]
 
@@ -33,35 +35,16 @@ def smooth(log: Log, method: str = "ekf_scale", **kwargs) -> pd.DataFrame:
     est = make(method, log, **kwargs)
     if not getattr(est, "dense", False):
         raise ValueError(f"smooth needs a filterpy-based EKF, not {method!r}")
-    steps: list[tuple] = []
-    predict = est._predict
-
-    def recording(dt, dP, w, gyro, q_th):
-        # the state before the step (the posterior of the previous instant) and after it
-        x0, P0 = est.kf.x.copy(), est.kf.P.copy()
-        predict(dt, dP, w, gyro, q_th)
-        steps.append((est._t_pred, x0, P0, est.kf.F.copy(), est.kf.x.copy(), est.kf.P.copy()))
-
-    est._predict = recording
+    est.recorded = []  # every prediction step: its end time, x and P before and after, F
     localize(log, est)
-    if not steps:
+    if not est.recorded:
         raise ValueError("the filter made no prediction step: nothing to smooth")
-    n = len(steps)
+    t, x, P, F = (np.concatenate([np.asarray(c[k]) for c in est.recorded]) for k in range(4))
     # posterior at step j's end time: the state before step j + 1 (last: the final state)
-    post_x = [s[1] for s in steps[1:]] + [est.kf.x.copy()]
-    post_P = [s[2] for s in steps[1:]] + [est.kf.P.copy()]
-    xs, Ps = post_x[-1].copy(), post_P[-1].copy()
-    out = np.empty((n, 4 + len(COV_COLUMNS)))
-    for j in range(n - 1, -1, -1):
-        if j < n - 1:
-            _, _, _, F, x_prior, P_prior = steps[j + 1]
-            C = np.linalg.solve(P_prior, F @ post_P[j]).T
-            d = xs - x_prior
-            d[2] = _wrap(float(d[2]))
-            xs = post_x[j] + C @ d
-            xs[2] = _wrap(float(xs[2]))
-            Ps = post_P[j] + C @ (Ps - P_prior) @ C.T
-            Ps = 0.5 * (Ps + Ps.T)
-        out[j] = (steps[j][0], *xs[:3], Ps[0, 0], Ps[0, 1], Ps[0, 2], Ps[1, 1], Ps[1, 2], Ps[2, 2])
-    frame = pd.DataFrame(out, columns=["t", "x", "y", "theta", *COV_COLUMNS])
+    post_x = np.concatenate([x[1:, 0], est.kf.x[None]])
+    post_P = np.concatenate([P[1:, 0], est.kf.P[None]])
+    prior_x, prior_P = np.ascontiguousarray(x[:, 1]), np.ascontiguousarray(P[:, 1])
+    out = np.empty((len(t), len(COV_COLUMNS) + 3))
+    kernels.rts_backward(post_x, post_P, F, prior_x, prior_P, out)
+    frame = pd.DataFrame(np.column_stack([t, out]), columns=["t", "x", "y", "theta", *COV_COLUMNS])
     return frame.drop_duplicates("t", keep="last").reset_index(drop=True)

@@ -20,7 +20,7 @@ from filterpy.kalman import unscented_transform as ut
 
 from ..geometry import wrap_angle
 from .base import register_method
-from .ekf import EKF, EKFParams, _wrap, process_noise, unicycle_mean, unicycle_step
+from .ekf import EKF, EKFParams, _wrap, kernels
 
 __all__ = ["UKF"]
 
@@ -85,6 +85,7 @@ class UKF(EKF):
             state_add=_state_add,
         )
         super().__init__(robot, meta, params, landmarks)
+        self.dense = False  # no Jacobian F for the smoother
 
     @property
     def _x(self):
@@ -109,20 +110,20 @@ class UKF(EKF):
         self.kf.P = 0.5 * (P + P.T)
 
     # --- prediction -----------------------------------------------------------------------
+    def _sigma_weights(self) -> np.ndarray:
+        """filterpy's sigma-point weights (Wm, Wc) and scale lambda + n, for the kernel."""
+        pts = self.kf.points_fn
+        W = np.zeros((3, len(pts.Wm)))
+        W[0], W[1], W[2, 0] = pts.Wm, pts.Wc, pts.alpha**2 * (pts.n + pts.kappa)
+        return W
+
     def _predict(self, dt: float, dP: float, w: float, gyro: bool, q_th: float) -> None:
-        """filterpy's ``predict`` (sigma points through the motion model, their circular
-        mean and wrapped spread, plus Q), with every sigma point moved at once
-        (:func:`unicycle_mean`): filterpy calls the model once per point."""
+        """The unscented prediction (sigma points through the motion model, their
+        circular mean and wrapped spread, plus Q), compiled
+        (:func:`~indoorloc.fusion.ekf.kernels.ukf_predict`): filterpy's ``predict`` with
+        :func:`unicycle_mean` and :func:`process_noise` is its reference in the tests."""
         kf = self.kf
-        x = kf.x
-        x_new, _, g_th = unicycle_step(x, dt, dP, w, gyro)
-        kf.Q = process_noise(self.params, x, x_new, dt, dP, q_th, g_th)
-        sigmas = unicycle_mean(kf.points_fn.sigma_points(x, kf.P), dt, dP, w, gyro)
-        mean = _state_mean(sigmas, kf.Wm)
-        d = sigmas - mean
-        d[:, 2] = _wrap(d[:, 2])
-        P = (d * kf.Wc[:, None]).T @ d + kf.Q
-        kf.x, kf.P, kf.sigmas_f = mean, 0.5 * (P + P.T), sigmas
+        kernels.ukf_predict(kf.x, kf.P, self._Q, self._weights, self._cfg, dt, dP, w, gyro, q_th)
 
     # --- updates --------------------------------------------------------------------------
     def _ukf_update(self, t_s: float, stream: str, z, R, hx, angle_idx) -> bool:
@@ -199,3 +200,6 @@ class UKF(EKF):
         R = self._landmark_R(float(d["range"]))
         z = np.array([float(d["range"]), wrap_angle(float(d["bearing"]))])
         return self._ukf_update(t_s, "landmark_obs", z, R, hx, (1,))
+
+
+UKF._runs_as = UKF

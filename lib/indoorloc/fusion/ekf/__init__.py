@@ -60,6 +60,7 @@ Jacobians), :mod:`~indoorloc.fusion.ekf.options` (settings and state blocks),
 # the private helpers are re-exported for the package's neighbours (batch EKF, UKF, PF,
 # marker map) and tests
 from ...logs.sensors import sensor_mount, sensor_param
+from . import kernels
 from .core import EKF, motion_input
 from .core import _calibration as _calibration
 from .core import _chi2_gates as _chi2_gates
@@ -107,6 +108,7 @@ __all__ = [
     "StateBlock",
     "ThinnedColouredEKF",
     "beacon_model",
+    "kernels",
     "landmark_model",
     "motion_input",
     "process_noise",

@@ -139,6 +139,9 @@ class EKF(Estimator):
     """:func:`~indoorloc.fusion.base.make` passes a log's landmarks.csv as ``landmarks``."""
     stream_order = ("odometry", "wheels", "gyro", "beacon", "landmark_obs")
     """At one instant: the wheels close their interval before the gyro sample opens the next."""
+    _runs_as: type
+    """The class whose steps the run kernel reproduces (:meth:`run_stream`): a subclass
+    that replaces one (the marker-map EKF) is replayed message by message."""
 
     def __init__(
         self,
@@ -174,6 +177,10 @@ class EKF(Estimator):
         )
         self.landmark_mount = sensor_mount(self.meta, "landmark_obs")
         self._gates = _chi2_gates(self.params.gate_prob)
+        self.recorded: list | None = None
+        """Set to a list, every prediction step is recorded in it (for the smoother,
+        :mod:`~indoorloc.fusion.smoother`): chunks of (t_s, (x before, x after),
+        (P before, P after), F), the step's end time and its state and Jacobian."""
         self.nis_log: list[tuple[float, str, float, int, bool]] = []
         """(t_s, stream, NIS, dof, accepted) of every gated update."""
         self.flips = 0
@@ -237,6 +244,12 @@ class EKF(Estimator):
         self._F, self._Q, self._A = np.eye(n), np.zeros((n, n)), np.empty((n, n))
         self.kf.F = self._F
         self._cfg = model_config(self.params, self.blocks)
+        self._weights = self._sigma_weights()
+
+    def _sigma_weights(self) -> np.ndarray:
+        """Sigma-point weights for the run kernel (:func:`kernels.advance_run`): none,
+        the EKF linearises."""
+        return np.empty((3, 0))
 
     @property
     def pose(self) -> np.ndarray:
@@ -352,7 +365,12 @@ class EKF(Estimator):
         if self._track is not None:
             kernels.dead_reckon(self._odo, t_s, dt, dP, w, gyro, bias)
             self._track.append(tuple(self._odo.tolist()))
+        rec, kf = self.recorded, self.kf
+        if rec is None:
+            return self._predict(dt, dP, w, gyro, q_th)
+        x0, P0 = kf.x.copy(), kf.P.copy()
         self._predict(dt, dP, w, gyro, q_th)
+        rec.append(([t_s], [(x0, kf.x.copy())], [(P0, kf.P.copy())], [kf.F.copy()]))
 
     def _predict(self, dt: float, dP: float, w: float, gyro: bool, q_th: float) -> None:
         """P <- F P F^T + Q for the mid-point unicycle step and the blocks' dynamics
@@ -376,8 +394,9 @@ class EKF(Estimator):
         record :meth:`_predict`), which the compiled run would not call."""
         if self.filterpy:
             return None
+        cls = type(self)
         for name in ("process", "on_wheels", "on_odometry", "_advance", "_predict"):
-            if name in self.__dict__ or getattr(type(self), name) is not getattr(EKF, name):
+            if name in self.__dict__ or getattr(cls, name) is not getattr(self._runs_as, name):
                 return None
         claimed = getattr(getattr(self, "motion", None), "stream", None)  # once started
         if claimed is not None:
@@ -410,8 +429,7 @@ class EKF(Estimator):
 
         def run(first: int, end: int, message) -> tuple:
             used = np.ones(end - first, dtype=bool)
-            rows = np.empty((end - first, 9))
-            track = np.empty((end - first, 4))
+            rows, track = np.empty((end - first, 9)), np.empty((end - first, 4))
             k = first
             while k < end:
                 n = 0
@@ -420,11 +438,15 @@ class EKF(Estimator):
                 if n:
                     a, b = k - first, k - first + n
                     dt, dP, w_wheels, travel, still, stepped = steps
+                    rec = self._recording(n)
                     self._travel_m += kernels.advance_run(
-                        kf.x, kf.P, self._F, self._Q, self._A, self._cfg, samples.t[k : k + n],
-                        dt, dP, w_wheels, travel, stepped, still, self._w_gyro, self._t_gyro,
-                        self._odo, rows[a:b], track[a:b],
+                        kf.x, kf.P, self._F, self._Q, self._A, self._cfg, self._weights,
+                        samples.t[k : k + n], dt, dP, w_wheels, travel, stepped, still,
+                        self._w_gyro, self._t_gyro, self._odo, rows[a:b], track[a:b], *rec,
                     )  # fmt: skip
+                    if self.recorded is not None:
+                        t_run = samples.t[k : k + n][stepped]
+                        self.recorded.append((t_run, *(r[stepped] for r in rec)))
                     self._x = kf.x[:4].tolist()
                     self._t_pred = self.motion._t_step
                     if self._track is not None:
@@ -438,6 +460,12 @@ class EKF(Estimator):
             return used, rows
 
         return run
+
+    def _recording(self, n: int) -> tuple:
+        """Arrays for :func:`kernels.advance_run` to record n steps in (empty: none)."""
+        m = n if self.recorded is not None else 0
+        ns = self.n_state
+        return np.empty((m, 2, ns)), np.empty((m, 2, ns, ns)), np.empty((m, ns, ns))
 
     def _predict_filterpy(self, dt: float, dP: float, w: float, gyro: bool, q_th: float) -> None:
         """:meth:`_predict` through filterpy: :func:`unicycle_step` (with the gyro scale
@@ -509,7 +537,8 @@ class EKF(Estimator):
         """R (2, 2) of a landmark's range and bearing
         (:func:`indoorloc.fusion.noise.landmark_variances`), times ``fix_var_factor``."""
         p = self.params
-        return np.diag(landmark_variances(p, range_m, p.fix_var_factor))
+        vr, vb = landmark_variances(p, range_m, p.fix_var_factor)
+        return np.array([[vr, 0.0], [0.0, vb]])
 
     def _landmark_seen(self, t_s: float, d: dict):
         """The mapped position of the landmark a sighting names, advanced to ``t_s``;
@@ -644,7 +673,7 @@ class EKF(Estimator):
         kf, dof = self.kf, len(innov)
         gate = self._gates[dof]
         H = _pad(np.asarray(H, dtype=float), self.n_state)
-        innov, R = np.asarray(innov, dtype=float), np.asarray(R, dtype=float)
+        innov, R = np.asarray(innov, dtype=float), np.ascontiguousarray(R, dtype=float)
         nis = kernels.update(kf.x, kf.P, innov, H, R, gate)
         ok = nis <= gate
         self.nis_log.append((t_s, stream, nis, dof, ok))
@@ -674,3 +703,6 @@ class EKF(Estimator):
     def nis_frame(self) -> pd.DataFrame:
         """The NIS of every gated update: t, stream, nis, dof, accepted."""
         return pd.DataFrame(self.nis_log, columns=["t", "stream", "nis", "dof", "accepted"])
+
+
+EKF._runs_as = EKF

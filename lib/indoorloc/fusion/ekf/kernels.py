@@ -21,7 +21,17 @@ import math
 import numpy as np
 from numba import njit
 
-__all__ = ["advance_run", "dead_reckon", "heading_input", "model_config", "predict", "update"]
+__all__ = [
+    "advance_run",
+    "dead_reckon",
+    "heading_input",
+    "model_config",
+    "motion_noise",
+    "predict",
+    "rts_backward",
+    "ukf_predict",
+    "update",
+]
 
 TWO_PI = 2.0 * math.pi
 
@@ -73,6 +83,24 @@ def _wrap(a):
 
 
 @njit(cache=True)
+def motion_noise(Q, cfg, dt, dP, c, s, q_th):
+    """Q's pose and bias entries (:func:`~indoorloc.fusion.ekf.models.process_noise`):
+    along/cross-track travel noise for travel ``dP`` along the mid-point heading (cos
+    ``c``, sin ``s``) rotated to the room, heading noise ``q_th`` entering x and y
+    through the mid-point (d(x, y)/d(heading) = (-dy/2, dx/2)), the bias random walk."""
+    gx, gy = -0.5 * dP * s, 0.5 * dP * c
+    qa = cfg[C_TRAVEL_M] * abs(dP) + (cfg[C_TRAVEL_S] * dt if dP != 0.0 else 0.0)
+    ql = cfg[C_LATERAL_M] * abs(dP)
+    Q[0, 0] = qa * c * c + ql * s * s + q_th * gx * gx
+    Q[0, 1] = Q[1, 0] = (qa - ql) * c * s + q_th * gx * gy
+    Q[0, 2] = Q[2, 0] = q_th * gx
+    Q[1, 1] = qa * s * s + ql * c * c + q_th * gy * gy
+    Q[1, 2] = Q[2, 1] = q_th * gy
+    Q[2, 2] = q_th
+    Q[3, 3] = cfg[C_BIAS_RW] * dt
+
+
+@njit(cache=True)
 def predict(x, P, F, Q, A, cfg, dt, dP, w, gyro, q_th):
     """One prediction in place: the blocks' inputs, the mid-point unicycle step with the
     gyro model (Eq. 3-7, 9-11: :func:`~indoorloc.fusion.ekf.models.unicycle_step`), its
@@ -111,16 +139,7 @@ def predict(x, P, F, Q, A, cfg, dt, dP, w, gyro, q_th):
         F[0, 4], F[1, 4], F[2, 4], F[4, 4] = gx * f_s, gy * f_s, f_s, phi
         x[4] = phi * sc
         Q[4, 4] = cfg[C_GS_STD] ** 2 * (1.0 - phi * phi)
-    # along/cross-track travel noise rotated to the room, heading noise through g
-    qa = cfg[C_TRAVEL_M] * abs(dP_in) + (cfg[C_TRAVEL_S] * dt if dP_in != 0.0 else 0.0)
-    ql = cfg[C_LATERAL_M] * abs(dP_in)
-    Q[0, 0] = qa * c * c + ql * s * s + q_th * gx * gx
-    Q[0, 1] = Q[1, 0] = (qa - ql) * c * s + q_th * gx * gy
-    Q[0, 2] = Q[2, 0] = q_th * gx
-    Q[1, 1] = qa * s * s + ql * c * c + q_th * gy * gy
-    Q[1, 2] = Q[2, 1] = q_th * gy
-    Q[2, 2] = q_th
-    Q[3, 3] = cfg[C_BIAS_RW] * dt
+    motion_noise(Q, cfg, dt, dP_in, c, s, q_th)
     if i_odo >= 0:
         i = i_odo
         mo = th + 0.5 * _wrap(th_new - th)
@@ -179,13 +198,77 @@ def dead_reckon(odo, t, dt, dP, w, gyro, bias):
 
 
 @njit(cache=True)
-def advance_run(x, P, F, Q, A, cfg, t, dt, dP, w_wheels, travel, stepped, still,
-                w_gyro, t_gyro, odo, rows, track):  # fmt: skip
+def ukf_predict(x, P, Q, W, cfg, dt, dP, w, gyro, q_th):
+    """The UKF's prediction in place (state of 4, no blocks): van der Merwe's scaled
+    sigma points of (x, P) (``W`` rows: Wm, Wc, and lambda + n in ``W[2, 0]``; angles
+    wrapped), each moved by the mid-point unicycle step
+    (:func:`~indoorloc.fusion.ekf.models.unicycle_mean`), their circular mean and
+    wrapped spread, plus Q (:func:`motion_noise` at the mean's mid-point heading)."""
+    n = 4
+    L = np.zeros((n, n))  # Cholesky factor of (lambda + n) P, lower
+    for i in range(n):
+        for j in range(i + 1):
+            acc = W[2, 0] * P[i, j]
+            for k in range(j):
+                acc -= L[i, k] * L[j, k]
+            L[i, j] = math.sqrt(acc) if i == j else acc / L[j, j]
+    sig = np.empty((2 * n + 1, n))
+    for i in range(n):
+        sig[0, i] = x[i]
+    for k in range(n):  # column k of L is row k of the upper factor filterpy uses
+        for i in range(n):
+            sig[k + 1, i] = x[i] + L[i, k]
+            sig[n + k + 1, i] = x[i] - L[i, k]
+        sig[k + 1, 2] = _wrap(sig[k + 1, 2])
+        sig[n + k + 1, 2] = _wrap(sig[n + k + 1, 2])
+    mean = np.zeros(n)
+    sn = cs = 0.0
+    for j in range(2 * n + 1):
+        th = sig[j, 2]
+        dth = (w - sig[j, 3]) * dt if gyro else w * dt
+        m = th + 0.5 * dth
+        sig[j, 0] += dP * math.cos(m)
+        sig[j, 1] += dP * math.sin(m)
+        sig[j, 2] = _wrap(th + dth)
+        for i in range(n):
+            mean[i] += W[0, j] * sig[j, i]
+        sn += W[0, j] * math.sin(sig[j, 2])
+        cs += W[0, j] * math.cos(sig[j, 2])
+    mean[2] = math.atan2(sn, cs)
+    th0 = x[2]  # Q at the mean's mid-point heading, as process_noise takes it
+    dth0 = (w - x[3]) * dt if gyro else w * dt
+    mid = th0 + 0.5 * _wrap(_wrap(th0 + dth0) - th0)
+    for i in range(n):
+        for j in range(n):
+            Q[i, j] = 0.0
+    motion_noise(Q, cfg, dt, dP, math.cos(mid), math.sin(mid), q_th)
+    Pn = Q.copy()
+    d = np.empty(n)
+    for j in range(2 * n + 1):
+        for i in range(n):
+            d[i] = sig[j, i] - mean[i]
+        d[2] = _wrap(d[2])
+        for r in range(n):
+            for c in range(n):
+                Pn[r, c] += W[1, j] * d[r] * d[c]
+    for r in range(n):
+        x[r] = mean[r]
+        for c in range(n):
+            P[r, c] = 0.5 * (Pn[r, c] + Pn[c, r])
+
+
+@njit(cache=True)
+def advance_run(x, P, F, Q, A, cfg, W, t, dt, dP, w_wheels, travel, stepped, still,
+                w_gyro, t_gyro, odo, rows, track, rec_x, rec_P, rec_F):  # fmt: skip
     """Predict through a run of motion messages at times ``t`` (the motion input's
     steps ``dt``, ``dP``, ``w_wheels``, ``travel``, ``still``; ``stepped`` False where no
     time passed) and write each message's estimate row (x, y, theta, the six entries of
-    P's pose block) into ``rows``. ``odo`` (t, x, y, theta) is the dead-reckoned track,
-    each step's end written to ``track``. Returns the travel of the run (summed in order)."""
+    P's pose block) into ``rows``: the EKF's :func:`predict`, or with sigma-point
+    weights ``W`` (not empty) the UKF's :func:`ukf_predict`. ``odo`` (t, x, y, theta)
+    is the dead-reckoned track, each step's end written to ``track``. With ``rec_x``
+    (n, 2, n_state), ``rec_P`` (n, 2, n_state, n_state) and ``rec_F`` not empty, each
+    step's state before and after and its Jacobian are recorded (for the smoother).
+    Returns the travel of the run (summed in order)."""
     total = 0.0
     for k in range(t.shape[0]):
         if stepped[k]:
@@ -194,12 +277,44 @@ def advance_run(x, P, F, Q, A, cfg, t, dt, dP, w_wheels, travel, stepped, still,
                 cfg, t[k], dt[k], dP[k], w_wheels[k], still[k], x[3], w_gyro, t_gyro
             )
             dead_reckon(odo, t[k], dt[k], dP[k], w, gyro, x[3])
-            predict(x, P, F, Q, A, cfg, dt[k], dP[k], w, gyro, q_th)
+            record = rec_x.shape[0] > 0
+            if record:
+                rec_x[k, 0], rec_P[k, 0] = x, P
+            if W.shape[1]:
+                ukf_predict(x, P, Q, W, cfg, dt[k], dP[k], w, gyro, q_th)
+            else:
+                predict(x, P, F, Q, A, cfg, dt[k], dP[k], w, gyro, q_th)
+            if record:
+                rec_x[k, 1], rec_P[k, 1], rec_F[k] = x, P, F
         track[k, :] = odo
         rows[k, 0], rows[k, 1], rows[k, 2] = x[0], x[1], x[2]
         rows[k, 3], rows[k, 4], rows[k, 5] = P[0, 0], P[0, 1], P[0, 2]
         rows[k, 6], rows[k, 7], rows[k, 8] = P[1, 1], P[1, 2], P[2, 2]
     return total
+
+
+@njit(cache=True)
+def rts_backward(post_x, post_P, F, prior_x, prior_P, out):
+    """The Rauch-Tung-Striebel recursion backwards over steps 0..N-1 (Bar-Shalom et al.
+    2001, Sec. 8.6): ``post_*[j]`` the filter's estimate at step j's end time,
+    ``F[j]``, ``prior_*[j]`` step j's Jacobian and prediction; the heading wrapped in
+    every difference. Writes (x, y, theta, the six entries of the pose block of P) of
+    each smoothed step into ``out``."""
+    n_steps = post_x.shape[0]
+    xs, Ps = post_x[n_steps - 1].copy(), post_P[n_steps - 1].copy()
+    for j in range(n_steps - 1, -1, -1):
+        if j < n_steps - 1:
+            Pp = np.ascontiguousarray(prior_P[j + 1])
+            C = np.ascontiguousarray(np.linalg.solve(Pp, F[j + 1] @ post_P[j]).T)
+            d = xs - prior_x[j + 1]
+            d[2] = _wrap(d[2])
+            xs = post_x[j] + C @ d
+            xs[2] = _wrap(xs[2])
+            Ps = post_P[j] + C @ (Ps - Pp) @ np.ascontiguousarray(C.T)
+            Ps = 0.5 * (Ps + Ps.T)
+        out[j, 0], out[j, 1], out[j, 2] = xs[0], xs[1], xs[2]
+        out[j, 3], out[j, 4], out[j, 5] = Ps[0, 0], Ps[0, 1], Ps[0, 2]
+        out[j, 6], out[j, 7], out[j, 8] = Ps[1, 1], Ps[1, 2], Ps[2, 2]
 
 
 @njit(cache=True)
