@@ -63,6 +63,11 @@ ROW_COLUMNS = ("x", "y", "theta", *COV_COLUMNS)
 
 HEALTH_RANK = {code: i for i, code in enumerate(HEALTH_CODES)}
 
+MIN_RUN = 3
+"""Consecutive messages of an estimator's run stream that :func:`localize` hands it at
+once (:meth:`Estimator.runs`); fewer go one at a time, which costs less for one or two
+(a wheel log interleaved with a gyro at the same rate)."""
+
 
 class Estimator(ABC):
     """An online pose estimator for a differential-drive robot.
@@ -302,8 +307,9 @@ def localize(
     run_end, run = {}, None  # first message of each run of the run stream -> one past its last
     if stream in names and bool(np.all(np.diff(log.streams[stream]["t"].to_numpy()) >= 0)):
         edges = np.diff(np.r_[0, (which == names.index(stream)).astype(np.int8), 0])
-        run_end = dict(zip(np.flatnonzero(edges == 1).tolist(),
-                           np.flatnonzero(edges == -1).tolist(), strict=True))  # fmt: skip
+        starts, ends = np.flatnonzero(edges == 1), np.flatnonzero(edges == -1)
+        long = ends - starts >= MIN_RUN  # a shorter run costs less message by message
+        run_end = dict(zip(starts[long].tolist(), ends[long].tolist(), strict=True))
         frame = log.streams[stream]
         columns.update((c, frame[c].to_numpy()) for c in frame.columns)
         run = est.runs(stream, columns)

@@ -123,7 +123,8 @@ class UKF(EKF):
         (:func:`~indoorloc.fusion.ekf.kernels.ukf_predict`): filterpy's ``predict`` with
         :func:`unicycle_mean` and :func:`process_noise` is its reference in the tests."""
         kf = self.kf
-        kernels.ukf_predict(kf.x, kf.P, self._Q, self._weights, self._cfg, dt, dP, w, gyro, q_th)
+        W, cfg = self._weights, self._cfg
+        kernels.ukf_predict(kf.x, kf.P, self._Q, W, cfg, dt, dP, w, int(gyro), q_th)  # int: see EKF
 
     # --- updates --------------------------------------------------------------------------
     def _ukf_update(self, t_s: float, stream: str, z, R, hx, angle_idx) -> bool:

@@ -359,11 +359,12 @@ class EKF(Estimator):
         dt, dP, w_wheels, travel_m, still = step
         self._travel_m += travel_m
         bias = self._x[3]
+        # flags as ints: numba types a Python bool on a slow path at every call
         gyro, w, q_th = heading_input(
-            self._cfg, t_s, dt, dP, w_wheels, still, bias, self._w_gyro, self._t_gyro
+            self._cfg, t_s, dt, dP, w_wheels, int(still), bias, self._w_gyro, self._t_gyro
         )
         if self._track is not None:
-            kernels.dead_reckon(self._odo, t_s, dt, dP, w, gyro, bias)
+            kernels.dead_reckon(self._odo, t_s, dt, dP, w, int(gyro), bias)
             self._track.append(tuple(self._odo.tolist()))
         rec, kf = self.recorded, self.kf
         if rec is None:
@@ -382,7 +383,8 @@ class EKF(Estimator):
         if self.filterpy:
             return self._predict_filterpy(dt, dP, w, gyro, q_th)
         kf = self.kf
-        kernels.predict(kf.x, kf.P, self._F, self._Q, self._A, self._cfg, dt, dP, w, gyro, q_th)
+        cfg = self._cfg
+        kernels.predict(kf.x, kf.P, self._F, self._Q, self._A, cfg, dt, dP, w, int(gyro), q_th)
         self._x = kf.x[:4].tolist()
 
     # --- a run of motion messages in one call ------------------------------------------
