@@ -41,7 +41,7 @@ def _errors(est: pd.DataFrame, gt: pd.DataFrame):
 
 
 def test_fast_path_equals_filterpy_ekf():
-    """The plain-float filter and filterpy's EKF run the same equations: equal to 1e-9."""
+    """The compiled filter (no blocks) and filterpy's EKF run the same equations: to 1e-9."""
     cfg = replace(STOPS, landmark_period_s=0.2, flip_prob=0.5, spurious_frac=0.1)
     log = matched_log(np.random.default_rng(3), cfg)
     fast = make("ekf", log, landmarks=log.landmarks)
