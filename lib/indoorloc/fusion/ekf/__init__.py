@@ -61,11 +61,11 @@ Jacobians), :mod:`~indoorloc.fusion.ekf.options` (settings and state blocks),
 # the private helpers are re-exported for the package's neighbours (batch EKF, UKF, PF,
 # marker map) and tests
 from ...logs.sensors import sensor_mount, sensor_param
+from . import kernels
 from .core import EKF, motion_input
 from .core import _calibration as _calibration
 from .core import _chi2_gates as _chi2_gates
 from .core import _diag3 as _diag3
-from .core import _inv_small as _inv_small
 from .core import _StatePassingEKF as _StatePassingEKF
 from .models import (
     BeaconNoise,
@@ -111,6 +111,7 @@ __all__ = [
     "StateBlock",
     "ThinnedColouredEKF",
     "beacon_model",
+    "kernels",
     "landmark_model",
     "motion_input",
     "process_noise",
