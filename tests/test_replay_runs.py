@@ -122,7 +122,7 @@ def _kidnapped_northstar_log() -> Log:
 def test_the_default_equals_its_filter_through_filterpy(log_fn):
     """The recommended estimator with every block it chose on (Northstar's
     odometry_scales, beacon_errors, beacon_geometry, fix_thinning with a fix latency;
-    the laser's odometry_scales and range_scale), its health monitor's inflations and
+    the laser's odometry_scales, range_scale and landmark_yaw), its health monitor's inflations and
     resets included: compiled runs and kernels give filterpy's estimates to 1e-9."""
     log = log_fn()
     fast = make(DEFAULT_METHOD, log)
@@ -143,7 +143,7 @@ def test_the_default_equals_its_filter_through_filterpy(log_fn):
         assert fast.filter.resets >= 1 and fast.filter.fixes_skipped > 0
         assert (a["health"] == "reset").any()
     else:
-        assert fast.blocks == ("odometry_scales", "range_scale")
+        assert fast.blocks == ("odometry_scales", "range_scale", "landmark_yaw")
 
 
 def test_the_default_inflates_alike_on_both_paths():
