@@ -15,12 +15,15 @@ from indoorloc.evaluation import evaluate
 from indoorloc.experiments import consistent_filter as cf
 from indoorloc.fusion import localize, make, method_names
 from indoorloc.fusion.ekf import SCALE_EKF_PARAMS, EKFParams, process_noise, unicycle_step
-from indoorloc.fusion.factor_graph import GraphParams, _Motion, dead_reckoning
+from indoorloc.fusion.factor_graph import GraphParams, _Motion, dead_reckoning, frame_chain
 from indoorloc.logs import Log
 from indoorloc.report import analyse
 
 MATCHED = replace(cf.STOPS, duration_s=40.0, landmark_period_s=0.2)
 """Forty seconds of the matched log with beacon fixes and landmarks, stops included."""
+
+INDEPENDENT = GraphParams(beacon_errors=None)
+"""The graph with the matched log's own model: its beacon fixes err independently."""
 
 
 @pytest.fixture(scope="module")
@@ -29,7 +32,7 @@ def matched():
     est = {}
     filters = {}
     for m in ("ekf", "smoother", "isam2"):
-        filters[m] = make(m, log)
+        filters[m] = make(m, log, **({} if m == "ekf" else {"params": INDEPENDENT}))
         est[m] = localize(log, filters[m])
     return log, est, filters
 
@@ -110,13 +113,54 @@ def test_smoother_finds_a_range_offset_and_a_mount_yaw():
     obs["bearing"] -= math.radians(1.0)
     meta = {**log.meta, "source": {**log.meta.get("source", {}), "landmark_mount_stated": False}}
     biased = Log(meta, {**log.streams, "landmark_obs": obs})
-    f = make("smoother", biased)
+    # (with the beacon frame's heading offset a variable too, the two yaws would trade:
+    # only their difference would be observable)
+    f = make("smoother", biased, params=INDEPENDENT)
     est = localize(biased, f)
     yaw, offset = f.sensor_estimate[2:]
     assert abs(offset + 0.05) < 0.01
     assert abs(yaw - math.radians(1.0)) < math.radians(0.2)
-    clean = evaluate(log.ground_truth, localize(log, "smoother"))["ate_rmse_m"]
+    clean = evaluate(log.ground_truth, localize(log, "smoother", params=INDEPENDENT))["ate_rmse_m"]
     assert evaluate(log.ground_truth, est)["ate_rmse_m"] < 1.1 * clean
+
+
+def test_frame_chain_is_the_gauss_markov_process():
+    """Priors and links of the beacon frame's chain, summed as information, are the
+    inverse covariance of the coloured filter's process: a Gauss-Markov error in travel
+    (stationary variance, correlation exp(-d / L)), here at uneven spacing."""
+    rng = np.random.default_rng(2)
+    n, L, var = 12, 0.5, np.array([4e-4, 9e-4, 1e-3])
+    travel = np.concatenate([[0.0], np.cumsum(rng.uniform(0.05, 0.6, n - 1))])
+    prior, link = frame_chain(np.diff(travel), np.tile(var, (n, 1)), np.zeros(3), L)
+    for a in range(3):
+        info = np.diag(1.0 / prior[:, a])
+        for j in range(n - 1):
+            w = 1.0 / link[j, a]
+            info[j, j] += w
+            info[j + 1, j + 1] += w
+            info[j, j + 1] -= w
+            info[j + 1, j] -= w
+        cov = var[a] * np.exp(-np.abs(travel[:, None] - travel[None, :]) / L)
+        assert np.abs(info @ cov - np.eye(n)).max() < 1e-9
+
+
+@pytest.fixture(scope="module")
+def exp2():
+    from indoorloc.experiments.fusion_thesis import simulated_run
+
+    log = simulated_run("exp2", seed=1)  # the chapter's seed
+    return evaluate(log.ground_truth, localize(log, "smoother"))
+
+
+def test_smoother_is_consistent_on_simulated_experiment_2(exp2):
+    # Northstar's slow frame error as variables of the graph: fixes taken as independent
+    # gave a NEES of 234 here; measured 5.2
+    assert 1.5 <= exp2["nees_mean"] <= 6.0
+
+
+@pytest.mark.xfail(strict=True, reason="target missed: measured 0.61 % of distance (target 0.3)")
+def test_smoother_meets_the_target_on_simulated_experiment_2(exp2):
+    assert exp2["error_pct_of_distance"]["final"] <= 0.3
 
 
 def test_beacon_factor_weighs_the_fix_in_the_room_frame():

@@ -22,10 +22,10 @@ factors
     * robust (Huber) kernels on every absolute reading: one wild reading costs linearly,
       not quadratically.
 
-Every factor is GTSAM's own except two, whose physics no native factor expresses: a
-sighting through an unknown mount (a function of pose, landmark *and* mount), and a
-beacon fix whose heading is ambiguous (the sensor's position through the lever arm of
-its mount, heading free).
+Every factor is GTSAM's own (a Python factor is called back per factor per iteration
+and copies the graph's values each time: a hundred of them made a solve four times
+slower). A beacon fix whose heading is ambiguous is GTSAM's known-landmark factor: the
+fixed point seen at the lever arm of the sensor's mount, heading free.
 
 The calibration unknowns of the motion, ``C`` = (gyro bias rad/s, odometry speed scale,
 odometry turn scale), one vector for the log (thesis Eq. 9: the bias is constant), are
@@ -62,10 +62,18 @@ import pandas as pd
 from ..geometry import wrap_angle
 from ..logs.sensors import sensor_mount
 from .base import COV_COLUMNS, Estimator, method_class, register_method
-from .ekf import EKFParams, process_noise, unicycle_step
+from .ekf import (
+    BeaconErrorParams,
+    BeaconGeometryParams,
+    EKFParams,
+    OdometryScaleParams,
+    process_noise,
+    unicycle_step,
+)
 from .noise import beacon_variances, landmark_variances, resolve
+from .recommended import FIDUCIAL_COLUMNS
 
-__all__ = ["BatchSmoother", "GraphParams", "ISAM2Smoother", "sensor_model"]
+__all__ = ["BatchSmoother", "GraphParams", "ISAM2Smoother", "frame_chain", "sensor_model"]
 
 _CAL_STEP = (1e-4, 1e-4, 1e-4)
 """Finite-difference steps of (bias rad/s, speed scale, turn scale) for the odometry's
@@ -92,6 +100,18 @@ def _L(j):
     return _gtsam().symbol("l", j)
 
 
+def _F(j):
+    return _gtsam().symbol("f", j)
+
+
+def _G():
+    return _gtsam().symbol("g", 0)
+
+
+def _O():
+    return _gtsam().symbol("o", 0)
+
+
 @dataclass(frozen=True)
 class GraphParams:
     """Every tunable of the factor graph, with units and the reason for its default."""
@@ -112,12 +132,11 @@ class GraphParams:
     """Huber threshold in standard deviations (95 % efficiency on Gaussian data)."""
     landmark_map_std_m: float = 0.001
     """Prior std of a landmark whose map states none (a surveyed map: 1 mm)."""
-    scale_std: float = 0.01
-    """Prior std of the odometry's speed and turn scales around 1 for measured wheel
-    motion (1 %: a wheel calibrated by UMBmark or a ruled line, thesis Sec. 4.2)."""
-    command_scale_std: float = 0.1
-    """... for odometry that holds velocity commands (``[source] odometry_is_commands``):
-    10 %, since commands overstate the motion by about that much (Leung et al. 2011)."""
+    scale_std: float = OdometryScaleParams().std
+    """Prior std of the odometry's speed and turn scales around 1: the coloured filter's
+    ``odometry_scales`` prior (10 %). UMBmark calibrates the wheels' ratio and the
+    wheelbase, not their mean size (the simulated lab robot's is 4.5 % small), and
+    velocity commands overstate the motion by about that much (Leung et al. 2011)."""
     mount_yaw_std_rad: float = math.radians(3.0)
     """Prior std of the yaw of a mount the log does not state, around the one it assumes:
     a camera mounted by eye points within a few degrees of ahead."""
@@ -125,11 +144,26 @@ class GraphParams:
     """Prior std of the landmark sensor's range offset around 0, solved from every log with
     sightings: a camera that ranges to a cylinder's face reads its radius short (MRCLAM's
     barcoded tubes, about 5 cm); a laser's offset is its calibration residual."""
+    beacon_errors: BeaconErrorParams | None = field(default_factory=BeaconErrorParams)
+    """Northstar's slowly varying frame error as a chain of graph variables, with the
+    coloured filter's own settings (``beacon_error``: correlation length, white share,
+    offset priors); None takes every fix as independent."""
+    beacon_geometry: BeaconGeometryParams | None = field(default_factory=BeaconGeometryParams)
+    """The frame's errors that grow with distance from the projector (scale and heading
+    gradient, thesis-appendix Eq. B1-B2, the coloured filter's ``beacon_geometry``) as
+    one more variable, entering every variable of the chain; None leaves them out."""
+    frame_node_travel_m: float = 0.125
+    """Travel between two variables of that chain: a quarter of its correlation length,
+    so the error held constant between them moves by at most a few per cent of its std."""
     motion_floor_std: tuple[float, float] = (1e-4, 1e-4)
     """Smallest std (m, rad) of an odometry factor: a stop's zero motion is exact in
     the filter's model; the floor keeps the graph well conditioned."""
     max_iterations: int = 30
-    """Levenberg-Marquardt iterations per solve, at most."""
+    """Levenberg-Marquardt iterations of the first solve, at most."""
+    round_iterations: int = 1
+    """... of each solve after a calibration round: the calibration moves little between
+    rounds, so one Gauss-Newton step from the last solution reaches the new optimum to
+    first order (and the rounds stop only once the calibration has settled)."""
     relative_tolerance: float = 1e-6
     """Stop when an iteration lowers the graph's error by less than this fraction."""
     calibration_rounds: int = 8
@@ -316,11 +350,9 @@ def _rot3(theta) -> np.ndarray:
     return R
 
 
-def keyframes(s: dict, p: GraphParams, forced=()) -> np.ndarray:
+def keyframes(s: dict, p: GraphParams) -> np.ndarray:
     """Step indices (poses after that many steps) that become pose variables: the first,
-    one each time the travel or the turn since the last passes its threshold, and the
-    ``forced`` ones (the steps at which readings were taken). The travel keyframes alone
-    are returned too: they delimit the spans of :attr:`GraphParams.one_reading_per_keyframe`."""
+    then one each time the travel or the turn since the last passes its threshold."""
     travel = np.concatenate([[0.0], np.cumsum(np.abs(s["dP"]))])
     turn = np.concatenate([[0.0], np.cumsum(np.abs(s["w"] * s["dt"]))])
     keys, last_d, last_t = [0], 0.0, 0.0
@@ -328,8 +360,7 @@ def keyframes(s: dict, p: GraphParams, forced=()) -> np.ndarray:
         if travel[i] - last_d >= p.keyframe_travel_m or turn[i] - last_t >= p.keyframe_turn_rad:
             keys.append(i)
             last_d, last_t = travel[i], turn[i]
-    spans = np.array(keys, dtype=int)
-    return np.union1d(spans, np.asarray(forced, dtype=int)), spans
+    return np.array(keys, dtype=int)
 
 
 # --- factors ---------------------------------------------------------------------------------
@@ -340,6 +371,131 @@ def _gaussian(cov):
 def _robust(cov, k: float):
     g = _gtsam()
     return g.noiseModel.Robust.Create(g.noiseModel.mEstimator.Huber.Create(k), _gaussian(cov))
+
+
+def landmark_rows(sensor, off, off_cov, r, b, vr, vb):
+    """Sightings as the bearing-range factors of the keyframes they hang on.
+
+    A sighting (range ``r`` m, bearing ``b`` rad, their variances ``vr``, ``vb``) taken
+    ``off`` (n, 3: the dead-reckoned motion from the keyframe, covariance ``off_cov``
+    (n, 3, 3) in the keyframe's frame) after its keyframe, by a sensor mounted at
+    ``sensor[:3]`` (x m, y m, yaw rad) that reads ``sensor[3]`` m short: the point it
+    saw, in polar form from the keyframe, and its covariance (bearing, range), the
+    reading's and the offset's moved through the geometry to first order.
+
+    Returns (bearing rad, range m, covariance (n, 2, 2), usable): a point within 1 mm of
+    the keyframe has no bearing.
+    """
+    mx, my, mth, r_off = sensor
+    ox, oy, oth = off[:, 0], off[:, 1], off[:, 2]
+    c, s = np.cos(oth), np.sin(oth)
+    tx, ty, tth = ox + c * mx - s * my, oy + s * mx + c * my, oth + mth
+    rr = r - r_off
+    ct, st, cb, sb = np.cos(tth), np.sin(tth), np.cos(b), np.sin(b)
+    qx, qy = rr * cb, rr * sb  # the point in the sensor's frame
+    px, py = tx + ct * qx - st * qy, ty + st * qx + ct * qy  # ... in the keyframe's
+    q2 = np.maximum(px * px + py * py, 1e-12)
+    rb = np.sqrt(q2)
+    n = len(r)
+    dp = np.empty((n, 2, 2))  # d point / d (range, bearing)
+    dp[:, 0, 0], dp[:, 0, 1] = ct * cb - st * sb, -rr * (ct * sb + st * cb)
+    dp[:, 1, 0], dp[:, 1, 1] = st * cb + ct * sb, rr * (ct * cb - st * sb)
+    Jo = np.zeros((n, 2, 3))  # d point / d offset
+    Jo[:, 0, 0] = Jo[:, 1, 1] = 1.0
+    Jo[:, 0, 2], Jo[:, 1, 2] = -(py - oy), px - ox
+    Cp = dp * np.stack([vr * np.ones(n), vb * np.ones(n)], axis=1)[:, None, :] @ dp.transpose(
+        0, 2, 1
+    ) + Jo @ off_cov @ Jo.transpose(0, 2, 1)
+    dpol = np.empty((n, 2, 2))  # d (bearing, range) / d point
+    dpol[:, 0, 0], dpol[:, 0, 1] = -py / q2, px / q2
+    dpol[:, 1, 0], dpol[:, 1, 1] = px / rb, py / rb
+    return np.arctan2(py, px), rb, dpol @ Cp @ dpol.transpose(0, 2, 1), rb > 1e-3
+
+
+def _sensor_in_keyframe(mount, off):
+    """The sensor's pose (n, 3) in its keyframe's frame: the offset, then the mount."""
+    c, s = np.cos(off[:, 2]), np.sin(off[:, 2])
+    x = off[:, 0] + c * mount[0] - s * mount[1]
+    y = off[:, 1] + s * mount[0] + c * mount[1]
+    return np.column_stack([x, y, off[:, 2] + mount[2]])
+
+
+def _offset_jacobian(off, t) -> np.ndarray:
+    """d (a point ``t`` (n, 2) of the keyframe's frame, or the keyframe's pose) / d the
+    offset ``off`` (n, 3): the point moves with the offset and turns about its start."""
+    n = len(off)
+    J = np.zeros((n, 3, 3))
+    J[:, 0, 0] = J[:, 1, 1] = J[:, 2, 2] = 1.0
+    J[:, 0, 2], J[:, 1, 2] = -(t[:, 1] - off[:, 1]), t[:, 0] - off[:, 0]
+    return J
+
+
+def beacon_rows(mount, off, off_cov, z, v):
+    """Beacon fixes as pose priors on the keyframes they hang on.
+
+    A fix ``z`` (n, 3: the sensor's x, y and resolved heading in the room, room-frame
+    variances ``v``) taken ``off`` after its keyframe (as :func:`landmark_rows`) by a
+    sensor mounted at ``mount``: the keyframe pose it implies, ``X = Z (off M)^-1``, and
+    that pose's covariance in its own frame (the prior's error frame), the room-frame
+    variances moved through the lever arm and the offset's covariance added.
+    """
+    T = _sensor_in_keyframe(mount, off)
+    th = z[:, 2] - T[:, 2]
+    c, s = np.cos(th), np.sin(th)
+    ux, uy = -(c * T[:, 0] - s * T[:, 1]), -(s * T[:, 0] + c * T[:, 1])  # X - Z, room frame
+    n = len(z)
+    A = np.zeros((n, 3, 3))
+    A[:, 0, 0] = A[:, 1, 1] = A[:, 2, 2] = 1.0
+    A[:, 0, 2], A[:, 1, 2] = -uy, ux
+    R = _rot3(-th)
+    RA = R @ A
+    J = _offset_jacobian(off, np.zeros((n, 2)))
+    J[:, 0, 2], J[:, 1, 2] = off[:, 1], -off[:, 0]  # the keyframe, the offset before it
+    cov = (RA * v[:, None, :]) @ RA.transpose(0, 2, 1) + J @ off_cov @ J.transpose(0, 2, 1)
+    return np.column_stack([z[:, 0] + ux, z[:, 1] + uy, th]), cov
+
+
+def position_fix_rows(mount, off, off_cov, z, v, heading):
+    """Fixes whose heading is ambiguous, as GTSAM's known-landmark factor on the
+    keyframe: the fix (room) seen at the sensor's place ``t`` (keyframe frame), error
+    ``X^-1 z - t`` in the keyframe's frame; the room-frame variances turned into that
+    frame at ``heading`` (the filter's: a heading error turns the ellipse, not its mean)
+    and the offset's covariance added. Returns ``t`` (n, 2) and the covariance (n, 2, 2).
+    """
+    T = _sensor_in_keyframe(mount, off)
+    R = _rot3(-heading)[:, :2, :2]
+    J = _offset_jacobian(off, T[:, :2])[:, :2, :]
+    cov = (R * v[:, None, :2]) @ R.transpose(0, 2, 1) + J @ off_cov @ J.transpose(0, 2, 1)
+    return T[:, :2], cov
+
+
+def frame_chain(d, slow, offset, corr_length_m):
+    """Northstar's frame error at the chain's n variables as GTSAM factors' variances.
+
+    The error at variable j is ``o + s_j``: ``o`` constant (the frame's offsets, variance
+    ``offset`` (3,): x, y, heading), ``s_j`` Gauss-Markov in travel (variance ``slow``
+    (n, 3) at j, correlation ``exp(-d / corr_length_m)`` over travel ``d``), as the
+    coloured filter's ``beacon_error`` block has it. As a chain (AR(1)) of stationary
+    variance ``sigma^2 = slow + offset`` and the same correlation over each link ``d_j``,
+    ``phi = (slow e^{-d/L} + offset) / sigma^2``, its density is exactly that of
+    between-factors ``e_{j+1} - e_j`` of variance ``sigma^2 (1 - phi^2) / phi`` and a
+    prior on each variable of precision ``(1 - phi) / (2 sigma^2 (1 + phi))`` from each
+    of its links, plus ``1 / (2 sigma^2)`` at both ends of the chain (expand the AR(1)'s
+    quadratic form). Returns the priors' variances (n, 3) and the links' (n - 1, 3).
+    """
+    slow = np.atleast_2d(slow)
+    offset = np.asarray(offset, dtype=float)
+    link = np.sqrt(slow[:-1] * slow[1:])
+    var = link + offset
+    phi = (link * np.exp(-np.asarray(d, dtype=float) / corr_length_m)[:, None] + offset) / var
+    phi = np.clip(phi, 1e-12, 1.0 - 1e-9)
+    half = (1.0 - phi) / (2.0 * var * (1.0 + phi))
+    info = np.zeros_like(slow)
+    info[:-1] += half
+    info[1:] += half
+    info[0] += 0.5 / (slow[0] + offset)
+    info[-1] += 0.5 / (slow[-1] + offset)
+    return 1.0 / info, var * (1.0 - phi * phi) / phi
 
 
 class _GraphBuilder:
@@ -355,8 +511,7 @@ class _GraphBuilder:
         self.std_map = getattr(est, "landmark_std", {})
         self.latency_s = est.beacon_latency_s
         self.cal0 = np.array([est.calibration["gyro_bias_rad_s"], 1.0, 1.0])
-        commands = (self.meta.get("source") or {}).get("odometry_is_commands")
-        k_sd = params.command_scale_std if commands else params.scale_std
+        k_sd = params.scale_std
         self.cal_prior_std = np.array([self.ekf_params.initial_bias_std_rad_s, k_sd, k_sd])
         self.mount_unknown = not self.landmark["mount_stated"]
         self.sensor = np.array([*self.landmark["mount"], 0.0], dtype=float)
@@ -369,98 +524,170 @@ class _GraphBuilder:
         sd = [ep.initial_xy_std_m, ep.initial_xy_std_m, ep.initial_theta_std_rad]
         return [g.PriorFactorPose2(_X(0), g.Pose2(*pose0), _gaussian(np.diag(np.square(sd))))]
 
-    def odometry(self, ki, kj, rel, cov) -> object:
-        """The motion from keyframe ki to kj, measured ``rel`` (x, y, theta in ki's
-        frame) with covariance ``cov``: GTSAM's between-factor."""
+    def odometry(self, ki, kj, rel, cov) -> list:
+        """The motions from keyframes ``ki`` to ``kj`` (arrays), measured ``rel`` (n, 3:
+        x, y, theta in ki's frame) with covariances ``cov`` (n, 3, 3): GTSAM's
+        between-factors."""
         g = _gtsam()
         fl = np.square([*self.p.motion_floor_std[:1]] * 2 + [self.p.motion_floor_std[1]])
-        return g.BetweenFactorPose2(_X(ki), _X(kj), g.Pose2(*rel), _gaussian(cov + np.diag(fl)))
-
-    def reading(self, key: int, offset, reading) -> list:
-        """Factors of one reading seen from pose ``key`` through ``offset`` (the dead-
-        reckoned motion from the keyframe to the reading, as a Pose2; the identity when
-        the reading has a keyframe of its own)."""
-        _, stream, d, ekf_pose, ekf_th_var = reading
-        if stream == "landmark_obs":
-            return self._landmark(key, offset, d)
-        return self._beacon(key, offset, d, ekf_pose, ekf_th_var)
-
-    def _landmark(self, key, offset, d) -> list:
-        g, lm = _gtsam(), self.landmark
-        j = int(d["landmark_id"])
-        if j not in self.landmarks_map:
-            return []
-        r, b = float(d["range"]), float(d["bearing"])
-        vr, vb = landmark_variances(lm["params"], r, lm["params"].fix_var_factor)
-        T = offset.compose(g.Pose2(*self.sensor[:3]))
-        r = r - self.sensor[3]
-        pb = T.transformFrom(np.array([r * math.cos(b), r * math.sin(b)]))
-        rb = math.hypot(pb[0], pb[1])
-        if rb < 1e-3:
-            return []
-        # (range, bearing) in the sensor -> point in the base -> (bearing, range) from the base
-        dps = np.array([[math.cos(b), -r * math.sin(b)], [math.sin(b), r * math.cos(b)]])
-        ct, st = math.cos(T.theta()), math.sin(T.theta())
-        dpb = np.array([[ct, -st], [st, ct]]) @ dps
-        dpol = np.array([[-pb[1] / rb**2, pb[0] / rb**2], [pb[0] / rb, pb[1] / rb]])
-        Jm = dpol @ dpb
-        out = [
-            g.BearingRangeFactor2D(
-                _X(key), _L(j), g.Rot2(math.atan2(pb[1], pb[0])), rb,
-                _robust(Jm @ np.diag([vr, vb]) @ Jm.T, self.p.huber_k),
-            )
+        cov = cov + np.diag(fl)
+        B, P, G = g.BetweenFactorPose2, g.Pose2, g.noiseModel.Gaussian.Covariance
+        return [
+            B(_X(a), _X(b), P(*r), G(c))
+            for a, b, r, c in zip(np.asarray(ki).tolist(), np.asarray(kj).tolist(),
+                                  rel.tolist(), cov, strict=True)
         ]  # fmt: skip
-        if j not in self.landmarks_added:
-            self.landmarks_added.add(j)
-            sd = self.std_map.get(j, (self.p.landmark_map_std_m,) * 2)
-            xy = np.array(self.landmarks_map[j], dtype=float)
-            out.append(g.PriorFactorPoint2(_L(j), xy, _gaussian(np.diag(np.square(sd)))))
+
+    def sightings(self, k, off, off_cov, d) -> list:
+        """Bearing-range factors of sightings (``d``: arrays ``landmark_id``, ``range``,
+        ``bearing``) from keyframes ``k`` (:func:`landmark_rows`), and a prior on each
+        landmark the first time it is seen."""
+        g, lm = _gtsam(), self.landmark
+        vr, vb = landmark_variances(lm["params"], d["range"], lm["params"].fix_var_factor)
+        bearing, rng, cov, ok = landmark_rows(
+            self.sensor, off, off_cov, d["range"], d["bearing"], vr, vb
+        )
+        rob = g.noiseModel.mEstimator.Huber.Create(self.p.huber_k)
+        R, G = g.noiseModel.Robust.Create, g.noiseModel.Gaussian.Covariance
+        out = []
+        rows = zip(np.asarray(k)[ok].tolist(), d["landmark_id"][ok].tolist(),
+                   bearing[ok].tolist(), rng[ok].tolist(), cov[ok], strict=True)  # fmt: skip
+        for kk, j, be, ra, c in rows:
+            out.append(g.BearingRangeFactor2D(_X(kk), _L(j), g.Rot2(be), ra, R(rob, G(c))))
+            if j not in self.landmarks_added:
+                self.landmarks_added.add(j)
+                sd = self.std_map.get(j, (self.p.landmark_map_std_m,) * 2)
+                xy = np.array(self.landmarks_map[j], dtype=float)
+                out.append(g.PriorFactorPoint2(_L(j), xy, _gaussian(np.diag(np.square(sd)))))
         return out
 
-    def _beacon(self, key, offset, d, ekf_pose, ekf_th_var) -> list:
-        g, bn = _gtsam(), self.beacon
-        bp = bn["params"]
-        M = g.Pose2(*bn["mount"])
-        T = offset.compose(M)
-        zx, zy = float(d["x"]), float(d["y"])
-        predicted = _pose(g, ekf_pose).compose(M)  # the sensor where the filter has it
-        # at the predicted point, as the filter does: at the measured one, fixes that
-        # err towards the projector would count more and pull the track in
-        vx, vy, vth = beacon_variances(
-            bp.beacon, predicted.x(), predicted.y(), d, bp.fix_var_factor
-        )
-        z_th, ambiguous = _resolve_heading(
-            float(d["theta"]), predicted.theta(), ekf_th_var, vth, bp
-        )
-        if ambiguous or not bp.use_beacon_heading:
-            # the sensor's position through the lever arm, heading free: no native factor
-            noise = _robust(np.diag([vx, vy]), self.p.huber_k)
-            return [g.CustomFactor(noise, [_X(key)], _fix_error(T, zx, zy))]
-        # the pose the fix implies, X = Z T^-1, and its covariance in X's own frame (the
-        # frame of the prior's error): the room-frame variances moved through the lever
-        Z = g.Pose2(zx, zy, z_th)
-        Xz = Z.compose(T.inverse())
-        ux, uy = Xz.x() - zx, Xz.y() - zy
-        A = np.array([[1.0, 0.0, -uy], [0.0, 1.0, ux], [0.0, 0.0, 1.0]])
-        R = _rot3(-Xz.theta())[0]
-        cov = R @ A @ np.diag([vx, vy, vth]) @ A.T @ R.T
-        return [g.PriorFactorPose2(_X(key), Xz, _robust(cov, self.p.huber_k))]
+    def fix_arrays(self, readings) -> dict:
+        """Beacon fixes (the recorder's rows) as arrays: ``z`` (n, 3: x, y and the heading
+        hypothesis the filter would take), room-frame variances ``v`` (n, 3), the filter's
+        heading ``pred_th`` and whether the heading is left ``free`` (ambiguous)."""
+        bp = self.beacon["params"]
+        M = np.asarray(self.beacon["mount"], dtype=float)
+        n = len(readings)
+        z, v, pred_th = np.empty((n, 3)), np.empty((n, 3)), np.empty(n)
+        free = np.zeros(n, dtype=bool)
+        for i, (_, _, d, ekf_pose, ekf_th_var) in enumerate(readings):
+            x, y, th = ekf_pose  # the sensor where the filter has it: its variances there,
+            c, s = math.cos(th), math.sin(th)  # as the filter does (at the measured place,
+            px, py = x + c * M[0] - s * M[1], y + s * M[0] + c * M[1]  # fixes that err
+            v[i] = beacon_variances(bp.beacon, px, py, d, bp.fix_var_factor)  # towards the
+            z_th, ambiguous = _resolve_heading(  # projector would count more)
+                float(d["theta"]), th + M[2], ekf_th_var, v[i, 2], bp
+            )
+            z[i] = float(d["x"]), float(d["y"]), z_th
+            pred_th[i] = th
+            free[i] = ambiguous or not bp.use_beacon_heading
+        return {"z": z, "v": v, "pred_th": pred_th, "free": free}
 
+    def fixes(self, k, off, off_cov, fx, chain=None) -> list:
+        """Factors of beacon fixes (``fx``: :meth:`fix_arrays`) from keyframes ``k``: a
+        pose prior each (:func:`beacon_rows`), or, with ``chain`` (the frame variable of
+        each fix, and its centre (n, 2)), a between-factor from that variable (the
+        fix's slow error is the variable's, its white share the factor's); a
+        known-landmark factor where the heading is ambiguous."""
+        g = _gtsam()
+        M = np.asarray(self.beacon["mount"], dtype=float)
+        z, v, pred_th, free = fx["z"], fx["v"], fx["pred_th"], fx["free"]
+        be = self.p.beacon_errors
+        white = be.white_frac if (chain is not None and be is not None) else 1.0
+        rob = g.noiseModel.mEstimator.Huber.Create(self.p.huber_k)
+        R, G, P = g.noiseModel.Robust.Create, g.noiseModel.Gaussian.Covariance, g.Pose2
+        out = []
+        k = np.asarray(k)
+        if free.any():  # heading free: the fix's whole variance, on its own
+            t, cov = position_fix_rows(M, off[free], off_cov[free], z[free], v[free], pred_th[free])
+            for kk, tt, zz, c in zip(k[free].tolist(), t, z[free, :2], cov, strict=True):
+                out.append(g.KnownLandmarkFactorPose2(_X(kk), zz, tt, R(rob, G(c))))
+        hd = ~free  # heading resolved
+        Xz, cov = beacon_rows(M, off[hd], off_cov[hd], z[hd], white * v[hd])
+        if chain is None:
+            for kk, x, c in zip(k[hd].tolist(), Xz.tolist(), cov, strict=True):
+                out.append(g.PriorFactorPose2(_X(kk), P(*x), R(rob, G(c))))
+            return out
+        node, centre = chain[0][hd], chain[1][hd]
+        Xz[:, :2] -= centre  # the pose seen from the frame variable, T(c) E
+        for kk, j, x, c in zip(k[hd].tolist(), node.tolist(), Xz.tolist(), cov, strict=True):
+            out.append(g.BetweenFactorPose2(_F(j), _X(kk), P(*x), R(rob, G(c))))
+        return out
 
-def _fix_error(T, zx: float, zy: float):
-    """Error of a position-only beacon fix on pose X: the sensor's room position at X
-    composed with ``T`` (mount and motion since the keyframe), against the fix."""
-    tx, ty = T.x(), T.y()
+    def frame_factors(self, centre, d, slow) -> list:
+        """Northstar's frame error at the chain's variables: variable j is ``T(c_j) E_j``,
+        ``E_j`` (x, y, heading; turning about ``c_j`` (n, 2), where its fixes are) the
+        error of the fixes on it, with the sign that makes ``E_j T(-c_j) Xz`` the robot's
+        pose for a fix that implies ``Xz``. As the coloured filter's blocks have it,
 
-    def error(this, values, H):
-        x = values.atPose2(this.keys()[0])
-        c, s = math.cos(x.theta()), math.sin(x.theta())
-        ox, oy = c * tx - s * ty, s * tx + c * ty  # the lever arm in the room frame
-        if H is not None:
-            H[0] = np.array([[c, -s, -oy], [s, c, ox]])
-        return np.array([x.x() + ox - zx, x.y() + oy - zy])
+            -E_j = o + s_j + B_j (s, g),
 
-    return error
+        ``o`` the frame's constant offsets (a variable; prior ``offset_xy_std_m``,
+        ``theta_offset_std_rad``), ``s_j`` the slow error (Gauss-Markov in travel ``d``
+        (n - 1,) between variables, variance ``slow`` (n, 3): :func:`frame_chain`), and,
+        with :attr:`GraphParams.beacon_geometry`, the error that the frame's scale ``s``
+        and heading gradient ``g`` (a variable, prior Eq. B2) put at ``p = c_j``, Eq. B1
+        to first order: ``B_j = [[p_x, -p_y^2 - D^2/4], [p_y, p_x p_y], [0, p_y]]``.
+        Every one of these factors is linear in the variables' local coordinates, so
+        each is a linear factor in GTSAM's linear container: priors on ``s_j`` and on its
+        change over each link.
+        """
+        g, be, geo = _gtsam(), self.p.beacon_errors, self.p.beacon_geometry
+        prior, link = frame_chain(d, slow, np.zeros(3), be.corr_length_m)
+        V = g.noiseModel.Diagonal.Variances
+        off = np.array([be.offset_xy_std_m**2] * 2 + [be.theta_offset_std_rad**2])
+        out = [g.PriorFactorVector(_O(), np.zeros(3), V(off))]
+        n = len(centre)
+        B = np.zeros((n, 3, 2))
+        if geo is not None:
+            _, spacing = geo.geometry(self.meta)
+            out.append(g.PriorFactorVector(_G(), np.zeros(2), V(np.square(geo.priors(self.meta)))))
+            px, py = centre[:, 0], centre[:, 1]
+            B[:, 0, 0], B[:, 0, 1] = px, -py * py - 0.25 * spacing**2
+            B[:, 1, 0], B[:, 1, 1], B[:, 2, 1] = py, px * py, py
+        eye = np.eye(3)
+
+        def linear(blocks, var):
+            lin = g.Values()
+            args = []
+            for key, A in blocks:
+                if key == _O():
+                    lin.insert(key, np.zeros(3))
+                elif key == _G():
+                    lin.insert(key, np.zeros(2))
+                else:
+                    lin.insert(key, g.Pose2(*centre[gtsam_index(key)], 0.0))
+                args += [key, A]
+            return g.LinearContainerFactor(g.JacobianFactor(*args, np.zeros(3), V(var)), lin)
+
+        def gtsam_index(key):
+            return int(g.Symbol(key).index())
+
+        for j in range(n):
+            blocks = [(_F(j), eye), (_O(), eye)] + ([(_G(), B[j])] if geo is not None else [])
+            out.append(linear(blocks, prior[j]))
+        for j in range(n - 1):
+            blocks = [(_F(j), -eye), (_F(j + 1), eye)]
+            if geo is not None:
+                blocks.append((_G(), B[j + 1] - B[j]))
+            out.append(linear(blocks, link[j]))
+        return out
+
+    def reading(self, key: int, offset, reading, offset_cov=None) -> list:
+        """Factors of one reading seen from pose ``key`` through ``offset`` (the dead-
+        reckoned motion from the keyframe to the reading, as a Pose2), with the
+        offset's covariance (zero if None); a beacon fix as a pose prior of its own."""
+        off = np.array([[offset.x(), offset.y(), offset.theta()]])
+        oc = np.zeros((1, 3, 3)) if offset_cov is None else np.asarray(offset_cov)[None]
+        d = reading[2]
+        if reading[1] == "landmark_obs":
+            j = int(d["landmark_id"])
+            if j not in self.landmarks_map:
+                return []
+            arrays = {"landmark_id": np.array([j]), "range": np.array([float(d["range"])]),
+                      "bearing": np.array([float(d["bearing"])])}  # fmt: skip
+            return self.sightings([key], off, oc, arrays)
+        return self.fixes([key], off, oc, self.fix_arrays([reading]))
 
 
 def _target(reading) -> int:
@@ -495,6 +722,13 @@ def _poses(values, n: int) -> np.ndarray:
     return out
 
 
+def _compose(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Poses ``a`` (n, 3) composed with ``b`` (n, 3), ``b`` in ``a``'s frame."""
+    c, s = np.cos(a[:, 2]), np.sin(a[:, 2])
+    return np.column_stack([a[:, 0] + c * b[:, 0] - s * b[:, 1],
+                            a[:, 1] + s * b[:, 0] + c * b[:, 1], a[:, 2] + b[:, 2]])  # fmt: skip
+
+
 def calibration_update(motion: _Motion, keys, kposes, cal0, prior_std, still, sample_std):
     """The calibration C = (bias rad/s, speed scale, turn scale) that minimises, given the
     keyframe poses, the odometry factors' cost (their relative poses linear in C about
@@ -525,18 +759,18 @@ def calibration_update(motion: _Motion, keys, kposes, cal0, prior_std, still, sa
     return motion.cal + cov @ y, cov
 
 
-def sensor_update(kposes, landmarks, sightings, prior, prior_std, start, huber_k, steps=5):
+def sensor_update(poses, landmarks, sightings, prior, prior_std, start, huber_k, steps=5):
     """The landmark sensor's calibration, mount (x m, y m, yaw rad) and range offset (m,
     read less true), that minimises, given the keyframe poses and the landmarks, the
     sightings' cost (Huber, as in the graph) and its prior (``prior``, ``prior_std``; a
     std of 0 holds that unknown at its prior): Gauss-Newton from ``start``, the Huber
-    kernel as iteratively reweighted least squares. ``sightings`` rows are (keyframe,
-    landmark, range m, bearing rad, range variance, bearing variance). Returns the
-    calibration and its covariance (4, 4)."""
-    k = sightings[:, 0].astype(int)
-    L = np.array([landmarks[int(j)] for j in sightings[:, 1]])
-    r, b, vr, vb = sightings[:, 2], sightings[:, 3], sightings[:, 4], sightings[:, 5]
-    X = kposes[k]
+    kernel as iteratively reweighted least squares. ``sightings`` rows are (landmark,
+    range m, bearing rad, range variance, bearing variance), each seen from the robot's
+    pose in that row of ``poses`` (n, 3). Returns the calibration and its covariance
+    (4, 4)."""
+    L = np.array([landmarks[int(j)] for j in sightings[:, 0]])
+    r, b, vr, vb = sightings[:, 1], sightings[:, 2], sightings[:, 3], sightings[:, 4]
+    X = poses
     c, s = np.cos(X[:, 2]), np.sin(X[:, 2])
     m = np.array(start, dtype=float)
     held = np.asarray(prior_std) == 0
@@ -644,19 +878,49 @@ class BatchSmoother(Estimator):
         builder = _GraphBuilder(self.front, gp)
         t_pose = np.concatenate([[self._t0], s["t"]])
         ekf_pose = np.vstack([self._pose0, s["ekf"]])
-        # each reading on the pose of the step it was taken at (a beacon's, its latency before)
-        lat = np.array([builder.latency_s if r[1] == "beacon" else 0.0 for r in rec.readings])
-        t_read = np.array([r[0] for r in rec.readings]) - lat
+        keys = keyframes(s, gp)
+        # each reading on the keyframe before it (a beacon's time stamp less its latency),
+        # through the dead-reckoned motion since that keyframe
+        stream = np.array([r[1] for r in rec.readings], dtype=object)
+        lat = np.where(stream == "beacon", builder.latency_s, 0.0)
+        t_read = np.array([r[0] for r in rec.readings], dtype=float) - lat
         i_read = np.maximum(np.searchsorted(t_pose, t_read + 1e-9, side="right") - 1, 0)
-        keys, spans = keyframes(s, gp, i_read)
-        k_read = np.searchsorted(keys, i_read)
-        kept = self._kept(spans, i_read)
-        fixed, _ = self._readings(builder, k_read, kept, "beacon")
-        readings, sightings = self._readings(builder, k_read, kept, "landmark_obs")
+        k_read = np.searchsorted(keys, i_read, side="right") - 1
+        kept = self._kept(k_read)
+        motion = _Motion(s, builder.cal0, self.front.params)
+        lm_ids = [int(r[2].get("landmark_id", -1)) for r in rec.readings]
+        fix = np.flatnonzero(kept & (stream == "beacon"))
+        mapped = np.isin(lm_ids, list(builder.landmarks_map))
+        obs = np.flatnonzero(kept & (stream == "landmark_obs") & mapped)
+
+        def offset(sel):
+            a, b = keys[k_read[sel]], i_read[sel]
+            return motion.relative(a, b), motion.covariance(a, b)
+
+        fixed = g.NonlinearFactorGraph()
         values = g.Values()
+        for f in builder.priors(self._pose0):
+            fixed.add(f)
         for k, i in enumerate(keys):
             values.insert(_X(k), _pose(g, ekf_pose[i]))
-        for j in builder.landmarks_added:
+        if len(fix):
+            fx = builder.fix_arrays([rec.readings[n] for n in fix])
+            chain = None
+            # Northstar's fixes (no marker named) share its frame's slow error; a
+            # fiducial's fixes err by marker (the filter's rule, choose_blocks)
+            northstar = not any(c in rec.readings[fix[0]][2] for c in FIDUCIAL_COLUMNS)
+            if gp.beacon_errors is not None and northstar:
+                travel = np.concatenate([[0.0], np.cumsum(np.abs(s["dP"]))])[i_read[fix]]
+                chain = self._frame_chain(builder, fx, travel, fixed, values)
+            for f in builder.fixes(k_read[fix], *offset(fix), fx, chain):
+                fixed.add(f)
+        sight = {
+            "landmark_id": np.array([lm_ids[n] for n in obs], dtype=int),
+            "range": np.array([float(rec.readings[n][2]["range"]) for n in obs]),
+            "bearing": np.array([float(rec.readings[n][2]["bearing"]) for n in obs]),
+        }
+        off_obs, oc_obs = offset(obs)
+        for j in np.unique(sight["landmark_id"]).tolist():
             values.insert(_L(j), np.array(self.front.landmarks[j], dtype=float))
         still = _standstill_runs(rec.still, self.front.params.gyro_timeout_s)
         cal, tol = builder.cal0.copy(), np.array(gp.calibration_tolerance)
@@ -669,26 +933,36 @@ class BatchSmoother(Estimator):
         last = None
         for r in range(max(gp.calibration_rounds, 1)):
             self.rounds += 1
-            motion = _Motion(s, cal, self.front.params)
-            if r and len(sightings):  # the sightings read through the new calibration
-                readings, sightings = self._readings(builder, k_read, kept, "landmark_obs")
+            if r:
+                motion = _Motion(s, cal, self.front.params)
             graph = g.NonlinearFactorGraph(fixed)
-            graph.push_back(readings)
             rel, cov = motion.relative(keys[:-1], keys[1:]), motion.covariance(keys[:-1], keys[1:])
-            for k in range(len(keys) - 1):
-                graph.add(builder.odometry(k, k + 1, rel[k], cov[k]))
-            values = self._optimise(graph, values)
-            kposes = _poses(values, len(keys))
+            n_k = len(keys)
+            for f in builder.odometry(np.arange(n_k - 1), np.arange(1, n_k), rel, cov):
+                graph.add(f)
+            builder.landmarks_added = set()
+            for f in builder.sightings(k_read[obs], off_obs, oc_obs, sight):
+                graph.add(f)
+            values = self._optimise(graph, values, gp.round_iterations if r else gp.max_iterations)
+            kposes = _poses(values, n_k)
             new, self.calibration_cov = calibration_update(
                 motion, keys, kposes, builder.cal0, builder.cal_prior_std, still,
                 self.front.params.gyro_sample_std_rad_s,
             )  # fmt: skip
             z = np.concatenate([cal, builder.sensor])
-            if len(sightings):
+            if len(obs):
                 lms = {j: values.atPoint2(_L(j)) for j in builder.landmarks_added}
+                vr, vb = landmark_variances(
+                    builder.landmark["params"], sight["range"],
+                    builder.landmark["params"].fix_var_factor,
+                )  # fmt: skip
+                one = np.ones(len(obs))
+                rows = np.column_stack([sight["landmark_id"], sight["range"], sight["bearing"],
+                                        vr * one, vb * one])  # fmt: skip
                 m, self.sensor_cov = sensor_update(
-                    kposes, lms, sightings, sensor0, ssd, builder.sensor, gp.huber_k
-                )
+                    _compose(kposes[k_read[obs]], off_obs), lms, rows, sensor0, ssd,
+                    builder.sensor, gp.huber_k,
+                )  # fmt: skip
                 new = np.concatenate([new, m])
             else:
                 new = np.concatenate([new, builder.sensor])
@@ -721,54 +995,50 @@ class BatchSmoother(Estimator):
             columns=["t", "x", "y", "theta", *COV_COLUMNS],
         )  # fmt: skip
 
-    def _kept(self, spans, i_read) -> np.ndarray:
-        """Which readings go into the graph: one of each target per travel keyframe's
-        span (see :attr:`GraphParams.one_reading_per_keyframe`)."""
+    def _frame_chain(self, builder, fx, travel, graph, values):
+        """Variables of Northstar's frame error along the log (one per
+        :attr:`GraphParams.frame_node_travel_m` of travel, centred at the first fix on
+        it), their factors added to ``graph`` and their start to ``values``; returns each
+        fix's variable and centre, as :meth:`_GraphBuilder.fixes` takes them."""
+        g, gp = _gtsam(), self.graph_params
+        node = np.zeros(len(travel), dtype=int)
+        first, last = [0], travel[0]
+        for n in range(1, len(travel)):
+            if travel[n] - last >= gp.frame_node_travel_m:
+                first.append(n)
+                last = travel[n]
+            node[n] = len(first) - 1
+        first = np.array(first)
+        centre = fx["z"][first, :2]
+        slow = (1.0 - gp.beacon_errors.white_frac) * fx["v"][first]
+        for f in builder.frame_factors(centre, np.diff(travel[first]), slow):
+            graph.add(f)
+        for j, c in enumerate(centre.tolist()):
+            values.insert(_F(j), g.Pose2(c[0], c[1], 0.0))
+        values.insert(_O(), np.zeros(3))
+        if gp.beacon_geometry is not None:
+            values.insert(_G(), np.zeros(2))
+        return node, centre[node]
+
+    def _kept(self, k_read) -> np.ndarray:
+        """Which readings go into the graph: one of each target per keyframe (see
+        :attr:`GraphParams.one_reading_per_keyframe`)."""
         readings = self.recorder.readings
         if not self.graph_params.one_reading_per_keyframe:
             return np.ones(len(readings), dtype=bool)
-        span = np.searchsorted(spans, i_read, side="right") - 1
         seen: set = set()
         keep = np.zeros(len(readings), dtype=bool)
-        for n, (rd, sp) in enumerate(zip(readings, span, strict=True)):
-            target = (int(sp), rd[1], _target(rd))
+        for n, (rd, k) in enumerate(zip(readings, k_read.tolist(), strict=True)):
+            target = (k, rd[1], _target(rd))
             keep[n] = target not in seen
             seen.add(target)
         return keep
 
-    def _readings(self, builder, k_read, kept, stream: str):
-        """The kept readings of ``stream``, each on its own keyframe, as factors (with the
-        pose prior, for the beacon); and the sightings (keyframe, landmark, range m,
-        bearing rad, their variances)."""
-        g = _gtsam()
-        graph = g.NonlinearFactorGraph()
-        if stream == "beacon":
-            for f in builder.priors(self._pose0):
-                graph.add(f)
-        else:
-            builder.landmarks_added = set()
-        identity = g.Pose2()
-        sightings = []
-        for rd, kk, keep in zip(self.recorder.readings, k_read, kept, strict=True):
-            if not keep or rd[1] != stream:
-                continue
-            factors = builder.reading(int(kk), identity, rd)
-            for f in factors:
-                graph.add(f)
-            if factors and rd[1] == "landmark_obs":
-                d = rd[2]
-                r = float(d["range"])
-                vr, vb = landmark_variances(
-                    builder.landmark["params"], r, builder.landmark["params"].fix_var_factor
-                )
-                sightings.append((kk, int(d["landmark_id"]), r, float(d["bearing"]), vr, vb))
-        return graph, np.array(sightings, dtype=float).reshape(-1, 6)
-
-    def _optimise(self, graph, values):
-        """Levenberg-Marquardt (GTSAM's) from ``values``."""
+    def _optimise(self, graph, values, iterations: int):
+        """Levenberg-Marquardt (GTSAM's) from ``values``, at most ``iterations``."""
         g, gp = _gtsam(), self.graph_params
         lm = g.LevenbergMarquardtParams()
-        lm.setMaxIterations(gp.max_iterations)
+        lm.setMaxIterations(iterations)
         lm.setRelativeErrorTol(gp.relative_tolerance)
         opt = g.LevenbergMarquardtOptimizer(graph, values, lm)
         out = opt.optimize()
@@ -901,7 +1171,8 @@ class ISAM2Smoother(BatchSmoother):
         turn = float(np.abs(s["w"] * s["dt"]).sum())
         if n and (travel >= gp.keyframe_travel_m or turn >= gp.keyframe_turn_rad):
             r, cov = motion.relative(0, n), motion.covariance(0, n)
-            graph.add(self.builder.odometry(self._key, self._key + 1, r[0], cov[0]))
+            for f in self.builder.odometry([self._key], [self._key + 1], r, cov):
+                graph.add(f)
             values.insert(_X(self._key + 1), _pose(g, self.front.pose))
             self._key += 1
             self._key_step += n
@@ -912,10 +1183,11 @@ class ISAM2Smoother(BatchSmoother):
         t_steps = s["t"]
         i = int(np.searchsorted(t_steps, t + 1e-9, side="right")) if n else 0
         off = _pose(g, motion.relative(0, i)[0]) if n else g.Pose2()
+        off_cov = motion.covariance(0, i)[0] if n else None
         target = (rd[1], _target(rd))
         if not (gp.one_reading_per_keyframe and target in self._seen):
             self._seen.add(target)
-            for f in self.builder.reading(self._key, off, rd):
+            for f in self.builder.reading(self._key, off, rd, off_cov):
                 graph.add(f)
         for j in self.builder.landmarks_added:
             if not self.isam.valueExists(_L(j)) and not values.exists(_L(j)):
