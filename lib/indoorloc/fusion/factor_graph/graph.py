@@ -1,0 +1,353 @@
+"""The graph's settings and its GTSAM factors (:class:`_GraphBuilder`), shared by the batch
+and the incremental smoother. GTSAM is imported here, on first use."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ...logs.sensors import sensor_mount
+from ..base import Estimator
+from ..ekf import BeaconErrorParams, BeaconGeometryParams, EKFParams, OdometryScaleParams
+from ..noise import beacon_variances, landmark_variances, resolve
+from .readings import (
+    _resolve_heading,
+    beacon_rows,
+    frame_chain,
+    landmark_rows,
+    position_fix_rows,
+)
+
+_GTSAM = []
+
+
+def _gtsam():
+    """The gtsam module, imported on first use (kept out of ``import indoorloc``)."""
+    if not _GTSAM:
+        import gtsam
+
+        _GTSAM.append(gtsam)
+    return _GTSAM[0]
+
+
+def _key(c: str, j: int) -> int:
+    """GTSAM's key of variable ``c`` ``j`` (``gtsam.symbol``'s bits, without its call)."""
+    return (ord(c) << 56) | j
+
+
+def _X(k):
+    return _key("x", k)
+
+
+def _L(j):
+    return _key("l", j)
+
+
+def _F(j):
+    return _key("f", j)
+
+
+def _G():
+    return _key("g", 0)
+
+
+def _O():
+    return _key("o", 0)
+
+
+@dataclass(frozen=True)
+class GraphParams:
+    """Every tunable of the factor graph, with units and the reason for its default."""
+
+    keyframe_travel_m: float = 0.05
+    """A new pose variable after this much travel (mean of the wheels, turning counts):
+    a tenth of a landmark's range error, so the keyframing costs nothing in accuracy."""
+    keyframe_turn_rad: float = math.radians(3.0)
+    """... or after this much turn: a tenth of a typical heading std between fixes."""
+    one_reading_per_keyframe: bool = True
+    """Keep one reading of each landmark or marker per travel keyframe (the spans of
+    :attr:`keyframe_travel_m` and :attr:`keyframe_turn_rad`). A sensor that repeats one
+    error while the robot stands or creeps (a fiducial seen from one viewpoint,
+    Northstar's averaged and ceiling-biased fix) gives one reading's worth of news per
+    viewpoint, not one per frame; a graph that took them all as independent would be
+    sure of that one error."""
+    huber_k: float = 1.345
+    """Huber threshold in standard deviations (95 % efficiency on Gaussian data)."""
+    landmark_map_std_m: float = 0.001
+    """Prior std of a landmark whose map states none (a surveyed map: 1 mm)."""
+    scale_std: float = OdometryScaleParams().std
+    """Prior std of the odometry's speed and turn scales around 1: the coloured filter's
+    ``odometry_scales`` prior (10 %). UMBmark calibrates the wheels' ratio and the
+    wheelbase, not their mean size (the simulated lab robot's is 4.5 % small), and
+    velocity commands overstate the motion by about that much (Leung et al. 2011)."""
+    mount_yaw_std_rad: float = math.radians(3.0)
+    """Prior std of the yaw of a mount the log does not state, around the one it assumes:
+    a camera mounted by eye points within a few degrees of ahead."""
+    range_offset_std_m: float = 0.05
+    """Prior std of the landmark sensor's range offset around 0, solved from every log with
+    sightings: a camera that ranges to a cylinder's face reads its radius short (MRCLAM's
+    barcoded tubes, about 5 cm); a laser's offset is its calibration residual."""
+    beacon_errors: BeaconErrorParams | None = field(default_factory=BeaconErrorParams)
+    """Northstar's slowly varying frame error as a chain of graph variables, with the
+    coloured filter's own settings (``beacon_error``: correlation length, white share,
+    offset priors); None takes every fix as independent."""
+    beacon_geometry: BeaconGeometryParams | None = field(default_factory=BeaconGeometryParams)
+    """The frame's errors that grow with distance from the projector (scale and heading
+    gradient, thesis-appendix Eq. B1-B2, the coloured filter's ``beacon_geometry``) as
+    one more variable, entering every variable of the chain; None leaves them out."""
+    frame_node_travel_m: float = 0.125
+    """Travel between two variables of that chain: a quarter of its correlation length,
+    so the error held constant between them moves by at most a few per cent of its std."""
+    motion_floor_std: tuple[float, float] = (1e-4, 1e-4)
+    """Smallest std (m, rad) of an odometry factor: a stop's zero motion is exact in
+    the filter's model; the floor keeps the graph well conditioned."""
+    relative_tolerance: float = 1e-5
+    """Stop once a round lowers the graph's error by less than this fraction (and the
+    calibration has settled)."""
+    calibration_rounds: int = 15
+    """Rounds at most. A round is one Levenberg-Marquardt iteration of the graph at the
+    current calibration, then the calibration ``C`` and the landmark sensor's given the
+    poses: the two converge together, each round costing one linear solve."""
+    calibration_tolerance: tuple[float, float] = (math.radians(0.001), 1e-4)
+    """Stop the rounds once the bias (rad/s) and both scales change by less than this."""
+    front_end: str = "ekf"
+    """The filter that supplies the motion inputs, the initial estimate and the
+    heading-flip decisions."""
+    ekf_params: EKFParams | None = None
+    """Noise of the motion and of the readings (None: :class:`EKFParams`' defaults)."""
+    front_end_kwargs: dict = field(default_factory=dict)
+
+
+def sensor_model(meta: dict, stream: str, params: EKFParams) -> dict:
+    """Mount and noise settings of the sensor behind ``stream``: the resolvers every
+    estimator uses, :func:`~indoorloc.logs.sensors.sensor_mount` and
+    :func:`~indoorloc.fusion.noise.resolve` (the log's stated noise over ``params``).
+
+    Returns ``{"mount": (x_m, y_m, theta_rad), "params": EKFParams, "mount_stated":
+    bool}``; the variances of each reading then come from
+    :func:`~indoorloc.fusion.noise.beacon_variances` and
+    :func:`~indoorloc.fusion.noise.landmark_variances`, as in the filters.
+    """
+    src = (meta or {}).get("source") or {}
+    flag = "beacon_mount_stated" if stream == "beacon" else "landmark_mount_stated"
+    return {
+        "mount": sensor_mount(meta, stream),
+        "params": resolve(meta, params),
+        "mount_stated": bool(src.get(flag, True)),
+    }
+
+
+def _gaussian(cov):
+    return _gtsam().noiseModel.Gaussian.Covariance(np.asarray(cov, dtype=float))
+
+
+def _robust(cov, k: float):
+    g = _gtsam()
+    return g.noiseModel.Robust.Create(g.noiseModel.mEstimator.Huber.Create(k), _gaussian(cov))
+
+
+class _GraphBuilder:
+    """Turns recorded inputs into factors; shared by the batch and the iSAM2 smoother."""
+
+    def __init__(self, est: Estimator, params: GraphParams):
+        self.p = params
+        self.ekf_params: EKFParams = est.params
+        self.meta = est.meta
+        self.beacon = sensor_model(est.meta, "beacon", est.params)
+        self.landmark = sensor_model(est.meta, "landmark_obs", est.params)
+        self.landmarks_map = est.landmarks
+        self.std_map = getattr(est, "landmark_std", {})
+        self.latency_s = est.beacon_latency_s
+        self.cal0 = np.array([est.calibration["gyro_bias_rad_s"], 1.0, 1.0])
+        k_sd = params.scale_std
+        self.cal_prior_std = np.array([self.ekf_params.initial_bias_std_rad_s, k_sd, k_sd])
+        self.mount_unknown = not self.landmark["mount_stated"]
+        self.sensor = np.array([*self.landmark["mount"], 0.0], dtype=float)
+        """The landmark sensor's mount (x m, y m, yaw rad) and range offset (m, read less
+        true): the stated mount, or the graph's estimate of it, and the estimated offset."""
+        self.landmarks_added: set[int] = set()
+
+    def priors(self, pose0) -> list:
+        g, ep = _gtsam(), self.ekf_params
+        sd = [ep.initial_xy_std_m, ep.initial_xy_std_m, ep.initial_theta_std_rad]
+        return [g.PriorFactorPose2(_X(0), g.Pose2(*pose0), _gaussian(np.diag(np.square(sd))))]
+
+    def odometry(self, ki, kj, rel, cov) -> list:
+        """The motions from keyframes ``ki`` to ``kj`` (arrays), measured ``rel`` (n, 3:
+        x, y, theta in ki's frame) with covariances ``cov`` (n, 3, 3): GTSAM's
+        between-factors."""
+        g = _gtsam()
+        fl = np.square([*self.p.motion_floor_std[:1]] * 2 + [self.p.motion_floor_std[1]])
+        cov = cov + np.diag(fl)
+        B, P, G = g.BetweenFactorPose2, g.Pose2, g.noiseModel.Gaussian.Covariance
+        return [
+            B(_X(a), _X(b), P(*r), G(c))
+            for a, b, r, c in zip(np.asarray(ki).tolist(), np.asarray(kj).tolist(),
+                                  rel.tolist(), cov, strict=True)
+        ]  # fmt: skip
+
+    def sightings(self, k, off, off_cov, d) -> list:
+        """Bearing-range factors of sightings (``d``: arrays ``landmark_id``, ``range``,
+        ``bearing``) from keyframes ``k`` (:func:`landmark_rows`), and a prior on each
+        landmark the first time it is seen."""
+        g, lm = _gtsam(), self.landmark
+        vr, vb = landmark_variances(lm["params"], d["range"], lm["params"].fix_var_factor)
+        bearing, rng, cov, ok = landmark_rows(
+            self.sensor, off, off_cov, d["range"], d["bearing"], vr, vb
+        )
+        rob = g.noiseModel.mEstimator.Huber.Create(self.p.huber_k)
+        R, G = g.noiseModel.Robust.Create, g.noiseModel.Gaussian.Covariance
+        out = []
+        rows = zip(np.asarray(k)[ok].tolist(), d["landmark_id"][ok].tolist(),
+                   bearing[ok].tolist(), rng[ok].tolist(), cov[ok], strict=True)  # fmt: skip
+        for kk, j, be, ra, c in rows:
+            out.append(g.BearingRangeFactor2D(_X(kk), _L(j), g.Rot2(be), ra, R(rob, G(c))))
+            if j not in self.landmarks_added:
+                self.landmarks_added.add(j)
+                sd = self.std_map.get(j, (self.p.landmark_map_std_m,) * 2)
+                xy = np.array(self.landmarks_map[j], dtype=float)
+                out.append(g.PriorFactorPoint2(_L(j), xy, _gaussian(np.diag(np.square(sd)))))
+        return out
+
+    def fix_arrays(self, readings) -> dict:
+        """Beacon fixes (the recorder's rows) as arrays: ``z`` (n, 3: x, y and the heading
+        hypothesis the filter would take), room-frame variances ``v`` (n, 3), the filter's
+        heading ``pred_th`` and whether the heading is left ``free`` (ambiguous)."""
+        bp = self.beacon["params"]
+        M = np.asarray(self.beacon["mount"], dtype=float)
+        n = len(readings)
+        z, v, pred_th = np.empty((n, 3)), np.empty((n, 3)), np.empty(n)
+        free = np.zeros(n, dtype=bool)
+        for i, (_, _, d, ekf_pose, ekf_th_var) in enumerate(readings):
+            x, y, th = ekf_pose  # the sensor where the filter has it: its variances there,
+            c, s = math.cos(th), math.sin(th)  # as the filter does (at the measured place,
+            px, py = x + c * M[0] - s * M[1], y + s * M[0] + c * M[1]  # fixes that err
+            v[i] = beacon_variances(bp.beacon, px, py, d, bp.fix_var_factor)  # towards the
+            z_th, ambiguous = _resolve_heading(  # projector would count more)
+                float(d["theta"]), th + M[2], ekf_th_var, v[i, 2], bp
+            )
+            z[i] = float(d["x"]), float(d["y"]), z_th
+            pred_th[i] = th
+            free[i] = ambiguous or not bp.use_beacon_heading
+        return {"z": z, "v": v, "pred_th": pred_th, "free": free}
+
+    def fixes(self, k, off, off_cov, fx, chain=None) -> list:
+        """Factors of beacon fixes (``fx``: :meth:`fix_arrays`) from keyframes ``k``: a
+        pose prior each (:func:`beacon_rows`), or, with ``chain`` (the frame variable of
+        each fix, and its centre (n, 2)), a between-factor from that variable (the
+        fix's slow error is the variable's, its white share the factor's); a
+        known-landmark factor where the heading is ambiguous."""
+        g = _gtsam()
+        M = np.asarray(self.beacon["mount"], dtype=float)
+        z, v, pred_th, free = fx["z"], fx["v"], fx["pred_th"], fx["free"]
+        be = self.p.beacon_errors
+        white = be.white_frac if (chain is not None and be is not None) else 1.0
+        rob = g.noiseModel.mEstimator.Huber.Create(self.p.huber_k)
+        R, G, P = g.noiseModel.Robust.Create, g.noiseModel.Gaussian.Covariance, g.Pose2
+        out = []
+        k = np.asarray(k)
+        if free.any():  # heading free: the fix's whole variance, on its own
+            t, cov = position_fix_rows(M, off[free], off_cov[free], z[free], v[free], pred_th[free])
+            for kk, tt, zz, c in zip(k[free].tolist(), t, z[free, :2], cov, strict=True):
+                out.append(g.KnownLandmarkFactorPose2(_X(kk), zz, tt, R(rob, G(c))))
+        hd = ~free  # heading resolved
+        Xz, cov = beacon_rows(M, off[hd], off_cov[hd], z[hd], white * v[hd])
+        if chain is None:
+            for kk, x, c in zip(k[hd].tolist(), Xz.tolist(), cov, strict=True):
+                out.append(g.PriorFactorPose2(_X(kk), P(*x), R(rob, G(c))))
+            return out
+        node, centre = chain[0][hd], chain[1][hd]
+        Xz[:, :2] -= centre  # the pose seen from the frame variable, T(c) E
+        for kk, j, x, c in zip(k[hd].tolist(), node.tolist(), Xz.tolist(), cov, strict=True):
+            out.append(g.BetweenFactorPose2(_F(j), _X(kk), P(*x), R(rob, G(c))))
+        return out
+
+    def frame_factors(self, centre, d, slow) -> list:
+        """Northstar's frame error at the chain's variables: variable j is ``T(c_j) E_j``,
+        ``E_j`` (x, y, heading; turning about ``c_j`` (n, 2), where its fixes are) the
+        error of the fixes on it, with the sign that makes ``E_j T(-c_j) Xz`` the robot's
+        pose for a fix that implies ``Xz``. As the coloured filter's blocks have it,
+
+            -E_j = o + s_j + B_j (s, g),
+
+        ``o`` the frame's constant offsets (a variable; prior ``offset_xy_std_m``,
+        ``theta_offset_std_rad``), ``s_j`` the slow error (Gauss-Markov in travel ``d``
+        (n - 1,) between variables, variance ``slow`` (n, 3): :func:`frame_chain`), and,
+        with :attr:`GraphParams.beacon_geometry`, the error that the frame's scale ``s``
+        and heading gradient ``g`` (a variable, prior Eq. B2) put at ``p = c_j``, Eq. B1
+        to first order: ``B_j = [[p_x, -p_y^2 - D^2/4], [p_y, p_x p_y], [0, p_y]]``.
+        Every one of these factors is linear in the variables' local coordinates, so
+        each is a linear factor in GTSAM's linear container: priors on ``s_j`` and on its
+        change over each link.
+        """
+        g, be, geo = _gtsam(), self.p.beacon_errors, self.p.beacon_geometry
+        prior, link = frame_chain(d, slow, np.zeros(3), be.corr_length_m)
+        V = g.noiseModel.Diagonal.Variances
+        off = np.array([be.offset_xy_std_m**2] * 2 + [be.theta_offset_std_rad**2])
+        out = [g.PriorFactorVector(_O(), np.zeros(3), V(off))]
+        n = len(centre)
+        B = np.zeros((n, 3, 2))
+        if geo is not None:
+            _, spacing = geo.geometry(self.meta)
+            out.append(g.PriorFactorVector(_G(), np.zeros(2), V(np.square(geo.priors(self.meta)))))
+            px, py = centre[:, 0], centre[:, 1]
+            B[:, 0, 0], B[:, 0, 1] = px, -py * py - 0.25 * spacing**2
+            B[:, 1, 0], B[:, 1, 1], B[:, 2, 1] = py, px * py, py
+        eye = np.eye(3)
+
+        def linear(blocks, var):
+            lin = g.Values()
+            args = []
+            for key, A in blocks:
+                if key == _O():
+                    lin.insert(key, np.zeros(3))
+                elif key == _G():
+                    lin.insert(key, np.zeros(2))
+                else:
+                    lin.insert(key, g.Pose2(*centre[gtsam_index(key)], 0.0))
+                args += [key, A]
+            return g.LinearContainerFactor(g.JacobianFactor(*args, np.zeros(3), V(var)), lin)
+
+        def gtsam_index(key):
+            return int(g.Symbol(key).index())
+
+        for j in range(n):
+            blocks = [(_F(j), eye), (_O(), eye)] + ([(_G(), B[j])] if geo is not None else [])
+            out.append(linear(blocks, prior[j]))
+        for j in range(n - 1):
+            blocks = [(_F(j), -eye), (_F(j + 1), eye)]
+            if geo is not None:
+                blocks.append((_G(), B[j + 1] - B[j]))
+            out.append(linear(blocks, link[j]))
+        return out
+
+    def reading(self, key: int, offset, reading, offset_cov=None) -> list:
+        """Factors of one reading seen from pose ``key`` through ``offset`` (the dead-
+        reckoned motion from the keyframe to the reading, as a Pose2), with the
+        offset's covariance (zero if None); a beacon fix as a pose prior of its own."""
+        off = np.array([[offset.x(), offset.y(), offset.theta()]])
+        oc = np.zeros((1, 3, 3)) if offset_cov is None else np.asarray(offset_cov)[None]
+        d = reading[2]
+        if reading[1] == "landmark_obs":
+            j = int(d["landmark_id"])
+            if j not in self.landmarks_map:
+                return []
+            arrays = {"landmark_id": np.array([j]), "range": np.array([float(d["range"])]),
+                      "bearing": np.array([float(d["bearing"])])}  # fmt: skip
+            return self.sightings([key], off, oc, arrays)
+        return self.fixes([key], off, oc, self.fix_arrays([reading]))
+
+
+def _pose(g, row):
+    return g.Pose2(float(row[0]), float(row[1]), float(row[2]))
+
+
+def _poses(values, n: int) -> np.ndarray:
+    """The n keyframe poses of ``values`` as rows (x, y, theta)."""
+    out = np.empty((n, 3))
+    for k in range(n):
+        p = values.atPose2(_X(k))
+        out[k] = p.x(), p.y(), p.theta()
+    return out
