@@ -124,6 +124,23 @@ def test_smoother_finds_a_range_offset_and_a_mount_yaw():
     assert evaluate(log.ground_truth, est)["ate_rmse_m"] < 1.1 * clean
 
 
+def test_landmark_noise_from_residuals_finds_the_stated_noise_on_matched_data():
+    """Sightings drawn with the noise the log states: the residuals give it back (the
+    variance multipliers near 1), and a log that overstates it by a factor of 4 in
+    variance is found out."""
+    log = cf.matched_log(np.random.default_rng(4), replace(MATCHED, duration_s=400.0))
+    f = make("smoother", log, params=INDEPENDENT)
+    localize(log, f)
+    assert np.all(np.abs(f.landmark_noise_scale - 1.0) < 0.2)
+    stated = f.front.params
+    loud = replace(stated, landmark_range_std_m=2 * stated.landmark_range_std_m,
+                   landmark_range_rel=2 * stated.landmark_range_rel,
+                   landmark_bearing_std_rad=2 * stated.landmark_bearing_std_rad)  # fmt: skip
+    g = make("smoother", log, params=replace(INDEPENDENT, ekf_params=loud))
+    localize(log, g)
+    assert np.all(np.abs(g.landmark_noise_scale - 0.25) < 0.05)
+
+
 def test_frame_chain_is_the_gauss_markov_process():
     """Priors and links of the beacon frame's chain, summed as information, are the
     inverse covariance of the coloured filter's process: a Gauss-Markov error in travel
@@ -211,16 +228,17 @@ def mrclam():
 
 def test_mrclam_batch_is_consistent(mrclam):
     s = mrclam.scores.astype(float).loc["smoother"]
-    # measured 2.69
+    # measured 2.07
     assert 1.5 <= s["nees_mean"] <= 6.0
 
 
-@pytest.mark.xfail(strict=True, reason="target missed: measured ATE 0.050 m (target 0.045)")
 def test_mrclam_batch_meets_the_target(mrclam):
+    # measured 0.036 m (0.051 m with the bearing noise as stated, 2 deg: the residuals
+    # say a seventh of that)
     assert mrclam.scores.astype(float).loc["smoother", "ate_rmse_m"] <= 0.045
 
 
-@pytest.mark.xfail(strict=True, reason="target missed: measured ATE 0.077 m (target 0.07)")
+@pytest.mark.xfail(strict=True, reason="target missed: measured ATE 0.076 m (target 0.07)")
 def test_enmt482_batch_meets_the_target():
     r = analyse(_log("enmt482"), ["smoother"], (), options={"smoother": REAL})
     assert r.scores.astype(float).loc["smoother", "ate_rmse_m"] <= 0.07

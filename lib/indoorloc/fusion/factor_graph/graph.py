@@ -100,6 +100,12 @@ class GraphParams:
     frame_node_travel_m: float = 0.125
     """Travel between two variables of that chain: a quarter of its correlation length,
     so the error held constant between them moves by at most a few per cent of its std."""
+    landmark_noise_from_residuals: int = 200
+    """With at least this many sightings, scale the landmark sensor's stated range and
+    bearing variances by what the sightings' residuals show
+    (:func:`~.readings.noise_scales`), re-estimated every round; the configuration's
+    ``fix_var_factor`` (readings that share their error) stays on top. A stated noise
+    is a datasheet's or a guess; a few hundred residuals measure it. 0: as stated."""
     motion_floor_std: tuple[float, float] = (1e-4, 1e-4)
     """Smallest std (m, rad) of an odometry factor: a stop's zero motion is exact in
     the filter's model; the floor keeps the graph well conditioned."""
@@ -168,6 +174,8 @@ class _GraphBuilder:
         """The landmark sensor's mount (x m, y m, yaw rad) and range offset (m, read less
         true): the stated mount, or the graph's estimate of it, and the estimated offset."""
         self.landmarks_added: set[int] = set()
+        self.noise_scale = np.ones(2)
+        """Multipliers of the landmark sensor's stated (range, bearing) variances."""
 
     def priors(self, pose0) -> list:
         g, ep = _gtsam(), self.ekf_params
@@ -194,6 +202,7 @@ class _GraphBuilder:
         landmark the first time it is seen."""
         g, lm = _gtsam(), self.landmark
         vr, vb = landmark_variances(lm["params"], d["range"], lm["params"].fix_var_factor)
+        vr, vb = vr * self.noise_scale[0], vb * self.noise_scale[1]
         bearing, rng, cov, ok = landmark_rows(
             self.sensor, off, off_cov, d["range"], d["bearing"], vr, vb
         )

@@ -24,7 +24,7 @@ from .motion import (
     calibration_update,
     keyframes,
 )
-from .readings import _landmark_std, _target, sensor_update
+from .readings import _landmark_std, _target, noise_scales, sensor_update
 
 
 class _Recorder:
@@ -99,6 +99,9 @@ class BatchSmoother(Estimator):
         log does not state it, else the stated one; and its range offset (m)."""
         self.sensor_cov: np.ndarray | None = None
         """Its covariance given the poses (4, 4)."""
+        self.landmark_noise_scale: np.ndarray | None = None
+        """Multipliers of the landmark sensor's stated (range, bearing) variances that the
+        sightings' residuals gave (:attr:`GraphParams.landmark_noise_from_residuals`)."""
         self.iterations = 0
         self.rounds = 0
         self.factors = 0
@@ -182,6 +185,7 @@ class BatchSmoother(Estimator):
             "bearing": np.array([float(rec.readings[n][2]["bearing"]) for n in obs]),
         }
         off_obs, oc_obs = offset(obs)
+        one = np.ones(len(obs))
         for j in np.unique(sight["landmark_id"]).tolist():
             values.insert(_L(j), np.array(self.front.landmarks[j], dtype=float))
         still = _standstill_runs(rec.still, self.front.params.gyro_timeout_s)
@@ -216,17 +220,18 @@ class BatchSmoother(Estimator):
             z = np.concatenate([cal, builder.sensor])
             if len(obs):
                 lms = {j: values.atPoint2(_L(j)) for j in builder.landmarks_added}
-                vr, vb = landmark_variances(
-                    builder.landmark["params"], sight["range"],
-                    builder.landmark["params"].fix_var_factor,
-                )  # fmt: skip
-                one = np.ones(len(obs))
-                rows = np.column_stack([sight["landmark_id"], sight["range"], sight["bearing"],
-                                        vr * one, vb * one])  # fmt: skip
+                lp = builder.landmark["params"]
+                vr, vb = landmark_variances(lp, sight["range"])
+                stated = np.column_stack([sight["landmark_id"], sight["range"],
+                                          sight["bearing"], vr * one, vb * one])  # fmt: skip
+                used = stated.copy()
+                used[:, 3:] *= lp.fix_var_factor * builder.noise_scale
+                poses = _compose(kposes[k_read[obs]], off_obs)
                 m, self.sensor_cov = sensor_update(
-                    _compose(kposes[k_read[obs]], off_obs), lms, rows, sensor0, ssd,
-                    builder.sensor, gp.huber_k,
-                )  # fmt: skip
+                    poses, lms, used, sensor0, ssd, builder.sensor, gp.huber_k
+                )
+                if len(obs) >= gp.landmark_noise_from_residuals > 0:
+                    builder.noise_scale = noise_scales(poses, lms, stated, m)
                 new = np.concatenate([new, m])
             else:
                 new = np.concatenate([new, builder.sensor])
@@ -246,6 +251,7 @@ class BatchSmoother(Estimator):
                 break
         self.calibration_estimate = cal
         self.sensor_estimate = builder.sensor
+        self.landmark_noise_scale = builder.noise_scale
         self.factors = graph.size()
         self.solve_s = time.perf_counter() - tic
         tic = time.perf_counter()
