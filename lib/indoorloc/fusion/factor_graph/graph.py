@@ -354,9 +354,6 @@ def _pose(g, row):
 
 
 def _poses(values, n: int) -> np.ndarray:
-    """The n keyframe poses of ``values`` as rows (x, y, theta)."""
-    out = np.empty((n, 3))
-    for k in range(n):
-        p = values.atPose2(_X(k))
-        out[k] = p.x(), p.y(), p.theta()
-    return out
+    """The n keyframe poses of ``values`` as rows (x, y, theta): GTSAM's every Pose2 in
+    the order of their keys, of which the keyframes' (``x``) come last."""
+    return _gtsam().utilities.extractPose2(values)[-n:]
