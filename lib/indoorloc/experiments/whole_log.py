@@ -7,10 +7,10 @@ import time
 
 import pandas as pd
 
-from ..evaluation import evaluate
 from ..fusion import localize, make
 from ..fusion.smoother import smooth
 from ..logs import Log
+from ..report import _score, reported_track
 
 __all__ = ["METHODS", "compare"]
 
@@ -19,8 +19,9 @@ METHODS = ("ekf", "ekf+rts", "smoother", "isam2")
 
 
 def compare(log: Log, methods=METHODS, options: dict | None = None) -> dict:
-    """Each method's estimate over ``log``, its scores against the log's reference and its
-    run time (s, and microseconds per message of the log).
+    """Each method's estimate over ``log``, its scores against the log's reference (as
+    :func:`~indoorloc.report.analyse` scores) and its run time (s, and microseconds per
+    message of the log).
 
     ``ekf+rts`` is :func:`~indoorloc.fusion.smoother.smooth` on ``ekf_filterpy`` (the
     same filter as ``ekf``); ``options`` are keyword arguments of
@@ -37,11 +38,13 @@ def compare(log: Log, methods=METHODS, options: dict | None = None) -> dict:
             filters[m] = make(m, log, **opts.get(m, {}))
             est = localize(log, filters[m])
         run_s = time.perf_counter() - tic
-        r = evaluate(log.ground_truth, est)
+        # scored as the real-robots chapter scores: at the point the reference follows,
+        # outside the spans where a SLAM reference jumps
+        r = _score(log.ground_truth, reported_track(log, est))
         estimates[m] = est
         rows[m] = {
             "ATE (m)": r["ate_rmse_m"],
-            "final error (% of distance)": r["error_pct_of_distance"]["final"],
+            "final error (% of distance)": r["error_pct_final"],
             "mean NEES (3 if consistent)": r["nees_mean"],
             "run time (s)": run_s,
             "time per message (us)": 1e6 * run_s / max(n_msgs, 1),
