@@ -67,8 +67,8 @@ class GraphParams:
     keyframe_turn_rad: float = math.radians(3.0)
     """... or after this much turn: a tenth of a typical heading std between fixes."""
     one_reading_per_keyframe: bool = True
-    """Keep one reading of each landmark or marker per travel keyframe (the spans of
-    :attr:`keyframe_travel_m` and :attr:`keyframe_turn_rad`). A sensor that repeats one
+    """Keep one reading of each landmark or marker per keyframe (the readings hang on
+    the keyframe before them). A sensor that repeats one
     error while the robot stands or creeps (a fiducial seen from one viewpoint,
     Northstar's averaged and ceiling-biased fix) gives one reading's worth of news per
     viewpoint, not one per frame; a graph that took them all as independent would be
@@ -92,7 +92,8 @@ class GraphParams:
     beacon_errors: BeaconErrorParams | None = field(default_factory=BeaconErrorParams)
     """Northstar's slowly varying frame error as a chain of graph variables, with the
     coloured filter's own settings (``beacon_error``: correlation length, white share,
-    offset priors); None takes every fix as independent."""
+    offset priors), for a beacon whose fixes name no marker (the recommended filter's
+    rule); None takes every fix as independent (and leaves out the geometry too)."""
     beacon_geometry: BeaconGeometryParams | None = field(default_factory=BeaconGeometryParams)
     """The frame's errors that grow with distance from the projector (scale and heading
     gradient, thesis-appendix Eq. B1-B2, the coloured filter's ``beacon_geometry``) as

@@ -197,17 +197,32 @@ class BatchSmoother(Estimator):
                         gp.range_offset_std_m])  # fmt: skip
         scale = np.concatenate([builder.cal_prior_std, np.where(ssd > 0, ssd, 1.0)])
         last = None
+        n_k = len(keys)
+        odometry = sightings = cov = built = reading_sd = None
+        floor = np.array([gp.motion_floor_std[0]] * 2 + [gp.motion_floor_std[1]])
         for r in range(max(gp.calibration_rounds, 1)):
             self.rounds += 1
-            if r:
+            # factors rebuilt only where the round's calibration moves them by more than
+            # a hundredth of their std (a rebuild costs as much as the solve)
+            if odometry is None or _moves(motion, keys, cal, cov, floor) > 0.01:
                 motion = _Motion(s, cal, self.front.params)
+                a, b = keys[:-1], keys[1:]
+                rel, cov = motion.relative(a, b), motion.covariance(a, b)
+                odometry = builder.odometry(np.arange(n_k - 1), np.arange(1, n_k), rel, cov)
+            state = np.concatenate([builder.sensor, np.log(builder.noise_scale)])
+            if sightings is None or (np.abs(state - built) / reading_sd).max() > 0.01:
+                builder.landmarks_added = set()
+                sightings = builder.sightings(k_read[obs], off_obs, oc_obs, sight)
+                built = state
+                lp = builder.landmark["params"]
+                vr0, vb0 = landmark_variances(lp, sight["range"], lp.fix_var_factor)
+                sd_r = float(np.sqrt(np.min(vr0 * builder.noise_scale[0]))) if len(obs) else 1.0
+                sd_b = math.sqrt(vb0 * builder.noise_scale[1])
+                reading_sd = np.array([sd_r, sd_r, sd_b, sd_r, 1.0, 1.0])
             graph = g.NonlinearFactorGraph(fixed)
-            rel, cov = motion.relative(keys[:-1], keys[1:]), motion.covariance(keys[:-1], keys[1:])
-            n_k = len(keys)
-            for f in builder.odometry(np.arange(n_k - 1), np.arange(1, n_k), rel, cov):
+            for f in odometry:
                 graph.add(f)
-            builder.landmarks_added = set()
-            for f in builder.sightings(k_read[obs], off_obs, oc_obs, sight):
+            for f in sightings:
                 graph.add(f)
             if not r:  # one fill-reducing ordering: every round's graph has the same shape
                 ordering = g.Ordering.ColamdNonlinearFactorGraph(graph)
@@ -445,3 +460,12 @@ class ISAM2Smoother(BatchSmoother):
     @property
     def cov(self):
         return self._current()[1].copy()
+
+
+def _moves(motion: _Motion, keys, cal, cov, floor_std) -> float:
+    """By how many of their std (at least ``floor_std``: m, m, rad) the odometry factors'
+    measurements would move if rebuilt at calibration ``cal`` (first order, the largest
+    over the factors)."""
+    d = motion.jacobian(keys[:-1], keys[1:]) @ (np.asarray(cal) - motion.cal)
+    var = np.maximum(np.diagonal(cov, axis1=1, axis2=2), np.square(floor_std))
+    return float((np.abs(d) / np.sqrt(var)).max())
