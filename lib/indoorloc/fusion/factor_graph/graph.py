@@ -12,6 +12,7 @@ from ...logs.sensors import sensor_mount
 from ..base import Estimator
 from ..ekf import BeaconErrorParams, BeaconGeometryParams, EKFParams, OdometryScaleParams
 from ..noise import beacon_variances, landmark_variances, resolve
+from .motion import _compose
 from .readings import (
     _resolve_heading,
     beacon_rows,
@@ -227,20 +228,21 @@ class _GraphBuilder:
         heading ``pred_th`` and whether the heading is left ``free`` (ambiguous)."""
         bp = self.beacon["params"]
         M = np.asarray(self.beacon["mount"], dtype=float)
-        n = len(readings)
-        z, v, pred_th = np.empty((n, 3)), np.empty((n, 3)), np.empty(n)
-        free = np.zeros(n, dtype=bool)
-        for i, (_, _, d, ekf_pose, ekf_th_var) in enumerate(readings):
-            x, y, th = ekf_pose  # the sensor where the filter has it: its variances there,
-            c, s = math.cos(th), math.sin(th)  # as the filter does (at the measured place,
-            px, py = x + c * M[0] - s * M[1], y + s * M[0] + c * M[1]  # fixes that err
-            v[i] = beacon_variances(bp.beacon, px, py, d, bp.fix_var_factor)  # towards the
-            z_th, ambiguous = _resolve_heading(  # projector would count more)
-                float(d["theta"]), th + M[2], ekf_th_var, v[i, 2], bp
-            )
-            z[i] = float(d["x"]), float(d["y"]), z_th
-            pred_th[i] = th
-            free[i] = ambiguous or not bp.use_beacon_heading
+        E = np.array([r[3] for r in readings], dtype=float).reshape(-1, 3)
+        th_var = np.array([r[4] for r in readings], dtype=float)
+        rows = [r[2] for r in readings]
+        col = lambda k: np.array([float(d[k]) for d in rows])  # noqa: E731
+        # the sensor where the filter has it: its variances there, as the filter does (at
+        # the measured place, fixes that err towards the projector would count more)
+        S = _compose(E, np.broadcast_to(M, E.shape))
+        stated = {k: col(k) for k in ("var_x", "var_y", "var_theta")} if all(
+            "var_x" in d for d in rows) else None  # fmt: skip
+        v = np.column_stack(np.broadcast_arrays(*beacon_variances(
+            bp.beacon, S[:, 0], S[:, 1], stated, bp.fix_var_factor)))  # fmt: skip
+        z_th, ambiguous = _resolve_heading(col("theta"), S[:, 2], th_var, v[:, 2], bp)
+        z = np.column_stack([col("x"), col("y"), z_th])
+        pred_th = E[:, 2]
+        free = ambiguous | (not bp.use_beacon_heading)
         return {"z": z, "v": v, "pred_th": pred_th, "free": free}
 
     def fixes(self, k, off, off_cov, fx, chain=None) -> list:

@@ -11,7 +11,7 @@ import pandas as pd
 
 from ...geometry import wrap_angle
 from ..ekf import EKFParams
-from .motion import _rot3
+from .motion import _compose, _rot3
 
 
 def landmark_rows(sensor, off, off_cov, r, b, vr, vb):
@@ -55,10 +55,7 @@ def landmark_rows(sensor, off, off_cov, r, b, vr, vb):
 
 def _sensor_in_keyframe(mount, off):
     """The sensor's pose (n, 3) in its keyframe's frame: the offset, then the mount."""
-    c, s = np.cos(off[:, 2]), np.sin(off[:, 2])
-    x = off[:, 0] + c * mount[0] - s * mount[1]
-    y = off[:, 1] + s * mount[0] + c * mount[1]
-    return np.column_stack([x, y, off[:, 2] + mount[2]])
+    return _compose(off, np.broadcast_to(np.asarray(mount, dtype=float), off.shape))
 
 
 def _offset_jacobian(off, t) -> np.ndarray:
@@ -211,17 +208,17 @@ def sensor_update(poses, landmarks, sightings, prior, prior_std, start, huber_k,
     return m, cov
 
 
-def _resolve_heading(z_th, pred_th, th_var, r_th, p: EKFParams) -> tuple[float, bool]:
-    """The beacon heading hypothesis nearest the prediction and whether it is ambiguous
-    (the filter's rule, :meth:`~indoorloc.fusion.ekf.EKF._heading_residual`)."""
-    cands = [z_th, 2.0 * p.flip_axis_rad - z_th]
-    if p.flip_half_turn:
-        cands.append(z_th + math.pi)
-    res = sorted((abs(math.remainder(c - pred_th, 2 * math.pi)), i) for i, c in enumerate(cands))
-    s_th = math.sqrt(th_var + r_th)
-    (_, i0), (d1, i1) = res[0], res[1]
-    distinct = abs(math.remainder(cands[i0] - cands[i1], 2 * math.pi)) > 3.0 * math.sqrt(r_th)
-    return cands[i0], distinct and d1 < 3.0 * s_th
+def _resolve_heading(z_th, pred_th, th_var, r_th, p: EKFParams) -> tuple[np.ndarray, np.ndarray]:
+    """The beacon heading hypotheses nearest the predictions and whether each is ambiguous
+    (the filter's rule, :meth:`~indoorloc.fusion.ekf.EKF._heading_residual`); arrays."""
+    cands = [z_th, 2.0 * p.flip_axis_rad - z_th] + ([z_th + math.pi] if p.flip_half_turn else [])
+    C = np.column_stack(cands)
+    order = np.argsort(np.abs(wrap_angle(C - pred_th[:, None])), axis=1, kind="stable")
+    rows = np.arange(len(C))
+    c0, c1 = C[rows, order[:, 0]], C[rows, order[:, 1]]
+    d1 = np.abs(wrap_angle(c1 - pred_th))
+    distinct = np.abs(wrap_angle(c0 - c1)) > 3.0 * np.sqrt(r_th)
+    return c0, distinct & (d1 < 3.0 * np.sqrt(th_var + r_th))
 
 
 def _target(reading) -> int:
