@@ -171,7 +171,7 @@ def exp2():
 
 def test_smoother_is_consistent_on_simulated_experiment_2(exp2):
     # Northstar's slow frame error as variables of the graph: fixes taken as independent
-    # gave a NEES of 234 here; measured 5.2
+    # gave a NEES of 230 here; measured 5.1
     assert 1.5 <= exp2["nees_mean"] <= 6.0
 
 
