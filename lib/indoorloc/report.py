@@ -105,8 +105,9 @@ map errors of fiducial fixes)."""
 SKIPPED = ("ekf_filterpy", "northstar", "smoother", "isam2")
 """Not run: the filterpy EKF is the same filter as ``ekf`` (its test reference), the
 Northstar window average is a sensor, not a localization of the whole run, and the
-factor-graph smoothers (:mod:`~indoorloc.fusion.factor_graph`) cost minutes on a long
-log (asked for by name, they run like any method)."""
+factor-graph smoothers (:mod:`~indoorloc.fusion.factor_graph`) would add some 15 s
+(solve and marginals) on a 70k-message log to a report meant to take under a minute
+(asked for by name, they run like any method)."""
 
 JUMP_MERGE_S = 60.0
 """Flagged jumps closer than this form one span: a reference that jumps away and back."""
