@@ -41,13 +41,14 @@ instant the filter reports, covariance included (:func:`.motion._carry`).
 The calibration unknowns of the motion, ``C`` = (gyro bias rad/s, odometry speed scale,
 odometry turn scale), one vector for the log (thesis Eq. 9: the bias is constant), and
 the landmark sensor's range offset and (where the log does not state it) mount yaw are
-solved with the poses by rounds: one Levenberg-Marquardt iteration of the graph at the
-current calibration, then the calibration that minimises the same factors given the
-poses, in closed form (:func:`.motion.calibration_update`, :func:`.readings.
-sensor_update`; the standstill gyro samples read the bias as the filter's zero-rate
-update does). The odometry factors depend on ``C`` through the whole integration, which
-no native factor expresses; the rounds keep every factor GTSAM's own and converge with
-the poses, each costing one linear solve.
+solved with the poses by rounds: one Gauss-Newton iteration of the graph at the current
+calibration (Levenberg-Marquardt's where that step raises the error), then the
+calibration that minimises the same factors given the poses, in closed form
+(:func:`.motion.calibration_update`, :func:`.readings.sensor_update`; the standstill
+gyro samples read the bias as the filter's zero-rate update does). The odometry factors
+depend on ``C`` through the whole integration, which no native factor expresses; the
+rounds keep every factor GTSAM's own and converge with the poses, each costing one
+linear solve.
 
 ``smoother`` solves the graph in batch from the EKF's estimate and reports each pose
 with its marginal covariance, so its NEES means what a filter's does. ``isam2`` adds

@@ -33,8 +33,9 @@ def _gtsam():
     return _GTSAM[0]
 
 
-def _key(c: str, j: int) -> int:
-    """GTSAM's key of variable ``c`` ``j`` (``gtsam.symbol``'s bits, without its call)."""
+def _key(c: str, j):
+    """GTSAM's key of variable ``c`` ``j`` (``gtsam.symbol``'s bits, without its call;
+    ``j`` an int or an integer array)."""
     return (ord(c) << 56) | j
 
 
@@ -112,12 +113,15 @@ class GraphParams:
     """Smallest std (m, rad) of an odometry factor: a stop's zero motion is exact in
     the filter's model; the floor keeps the graph well conditioned."""
     relative_tolerance: float = 1e-5
-    """Stop once a round lowers the graph's error by less than this fraction (and the
-    calibration has settled)."""
+    """Stop once the rounds to come would lower the graph's error by less than this
+    fraction (and the calibration has settled): the last round's decrease times
+    ``q / (1 - q)``, ``q`` the ratio of the last two rounds' decreases (the rounds
+    converge linearly)."""
     calibration_rounds: int = 15
-    """Rounds at most. A round is one Levenberg-Marquardt iteration of the graph at the
-    current calibration, then the calibration ``C`` and the landmark sensor's given the
-    poses: the two converge together, each round costing one linear solve."""
+    """Rounds at most. A round is one Gauss-Newton iteration of the graph at the current
+    calibration (Levenberg-Marquardt's where that raises the error), then the
+    calibration ``C`` and the landmark sensor's given the poses: the two converge
+    together, each round costing one linear solve."""
     calibration_tolerance: tuple[float, float] = (math.radians(0.001), 1e-4)
     """Stop the rounds once the bias (rad/s) and both scales change by less than this."""
     front_end: str = "ekf"
@@ -193,8 +197,8 @@ class _GraphBuilder:
         cov = cov + np.diag(fl)
         B, P, G = g.BetweenFactorPose2, g.Pose2, g.noiseModel.Gaussian.Covariance
         return [
-            B(_X(a), _X(b), P(*r), G(c))
-            for a, b, r, c in zip(np.asarray(ki).tolist(), np.asarray(kj).tolist(),
+            B(a, b, P(*r), G(c))
+            for a, b, r, c in zip(_X(np.asarray(ki)).tolist(), _X(np.asarray(kj)).tolist(),
                                   rel.tolist(), cov, strict=True)
         ]  # fmt: skip
 
@@ -211,10 +215,11 @@ class _GraphBuilder:
         rob = g.noiseModel.mEstimator.Huber.Create(self.p.huber_k)
         R, G = g.noiseModel.Robust.Create, g.noiseModel.Gaussian.Covariance
         out = []
-        rows = zip(np.asarray(k)[ok].tolist(), d["landmark_id"][ok].tolist(),
+        ids = d["landmark_id"][ok]
+        rows = zip(_X(np.asarray(k)[ok]).tolist(), _L(ids).tolist(), ids.tolist(),
                    bearing[ok].tolist(), rng[ok].tolist(), cov[ok], strict=True)  # fmt: skip
-        for kk, j, be, ra, c in rows:
-            out.append(g.BearingRangeFactor2D(_X(kk), _L(j), g.Rot2(be), ra, R(rob, G(c))))
+        for x, lj, j, be, ra, c in rows:
+            out.append(g.BearingRangeFactor2D(x, lj, g.Rot2(be), ra, R(rob, G(c))))
             if j not in self.landmarks_added:
                 self.landmarks_added.add(j)
                 sd = self.std_map.get(j, (self.p.landmark_map_std_m,) * 2)
@@ -262,18 +267,19 @@ class _GraphBuilder:
         k = np.asarray(k)
         if free.any():  # heading free: the fix's whole variance, on its own
             t, cov = position_fix_rows(M, off[free], off_cov[free], z[free], v[free], pred_th[free])
-            for kk, tt, zz, c in zip(k[free].tolist(), t, z[free, :2], cov, strict=True):
-                out.append(g.KnownLandmarkFactorPose2(_X(kk), zz, tt, R(rob, G(c))))
+            for x, tt, zz, c in zip(_X(k[free]).tolist(), t, z[free, :2], cov, strict=True):
+                out.append(g.KnownLandmarkFactorPose2(x, zz, tt, R(rob, G(c))))
         hd = ~free  # heading resolved
         Xz, cov = beacon_rows(M, off[hd], off_cov[hd], z[hd], white * v[hd])
         if chain is None:
-            for kk, x, c in zip(k[hd].tolist(), Xz.tolist(), cov, strict=True):
-                out.append(g.PriorFactorPose2(_X(kk), P(*x), R(rob, G(c))))
+            for x, xz, c in zip(_X(k[hd]).tolist(), Xz.tolist(), cov, strict=True):
+                out.append(g.PriorFactorPose2(x, P(*xz), R(rob, G(c))))
             return out
         node, centre = chain[0][hd], chain[1][hd]
         Xz[:, :2] -= centre  # the pose seen from the frame variable, T(c) E
-        for kk, j, x, c in zip(k[hd].tolist(), node.tolist(), Xz.tolist(), cov, strict=True):
-            out.append(g.BetweenFactorPose2(_F(j), _X(kk), P(*x), R(rob, G(c))))
+        rows = zip(_F(node).tolist(), _X(k[hd]).tolist(), Xz.tolist(), cov, strict=True)
+        for f, x, xz, c in rows:
+            out.append(g.BetweenFactorPose2(f, x, P(*xz), R(rob, G(c))))
         return out
 
     def frame_factors(self, centre, d, slow) -> list:
@@ -308,31 +314,22 @@ class _GraphBuilder:
             B[:, 0, 0], B[:, 0, 1] = px, -py * py - 0.25 * spacing**2
             B[:, 1, 0], B[:, 1, 1], B[:, 2, 1] = py, px * py, py
         eye = np.eye(3)
-
-        def linear(blocks, var):
-            lin = g.Values()
-            args = []
-            for key, A in blocks:
-                if key == _O():
-                    lin.insert(key, np.zeros(3))
-                elif key == _G():
-                    lin.insert(key, np.zeros(2))
-                else:
-                    lin.insert(key, g.Pose2(*centre[gtsam_index(key)], 0.0))
-                args += [key, A]
-            return g.LinearContainerFactor(g.JacobianFactor(*args, np.zeros(3), V(var)), lin)
-
-        def gtsam_index(key):
-            return int(g.Symbol(key).index())
-
+        # one linearisation point for them all: each factor keeps its own variables'
+        lin = g.Values()
+        for key, c in zip(_F(np.arange(n)).tolist(), centre.tolist(), strict=True):
+            lin.insert(key, g.Pose2(c[0], c[1], 0.0))
+        lin.insert(_O(), np.zeros(3))
+        if geo is not None:
+            lin.insert(_G(), np.zeros(2))
+        J, L, zero = g.JacobianFactor, g.LinearContainerFactor, np.zeros(3)
+        f = _F(np.arange(n)).tolist()
         for j in range(n):
-            blocks = [(_F(j), eye), (_O(), eye)] + ([(_G(), B[j])] if geo is not None else [])
-            out.append(linear(blocks, prior[j]))
+            args = [f[j], eye, _O(), eye] + ([_G(), B[j]] if geo is not None else [])
+            out.append(L(J(*args, zero, V(prior[j])), lin))
+        dB = np.diff(B, axis=0)
         for j in range(n - 1):
-            blocks = [(_F(j), -eye), (_F(j + 1), eye)]
-            if geo is not None:
-                blocks.append((_G(), B[j + 1] - B[j]))
-            out.append(linear(blocks, link[j]))
+            args = [f[j], -eye, f[j + 1], eye] + ([_G(), dB[j]] if geo is not None else [])
+            out.append(L(J(*args, zero, V(link[j])), lin))
         return out
 
     def reading(self, key: int, offset, reading, offset_cov=None) -> list:

@@ -75,6 +75,15 @@ class _Motion:
             q, q * cx, q * cy, q * cx * cx, q * cx * cy, q * cy * cy,
         ])  # fmt: skip
         self.prefix = np.vstack([np.zeros(9), np.cumsum(terms, axis=0)])
+        self._links: tuple | None = None
+
+    def links(self, keys) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The motions between consecutive ``keys`` (step indices): :meth:`relative`,
+        :meth:`covariance` and :meth:`jacobian`, computed once per key array."""
+        if self._links is None or self._links[0] is not keys:
+            a, b = keys[:-1], keys[1:]
+            self._links = (keys, self.relative(a, b), self.covariance(a, b), self.jacobian(a, b))
+        return self._links[1:]
 
     def relative(self, a, b) -> np.ndarray:
         """Relative poses (n, 3) from step index a to b."""
@@ -158,10 +167,8 @@ def calibration_update(motion: _Motion, keys, kposes, cal0, prior_std, still, sa
 
     One Gauss-Newton step on C, in closed form; returns C and its covariance (3, 3).
     """
-    a, b = keys[:-1], keys[1:]
-    r = motion.relative(a, b)
-    J = motion.jacobian(a, b)
-    W = np.linalg.inv(motion.covariance(a, b) + np.diag([1e-8, 1e-8, 1e-8]))
+    r, cov, J = motion.links(keys)
+    W = np.linalg.inv(cov + np.diag([1e-8, 1e-8, 1e-8]))
     pa, pb = kposes[:-1], kposes[1:]
     c, s = np.cos(pa[:, 2]), np.sin(pa[:, 2])
     dx, dy = pb[:, 0] - pa[:, 0], pb[:, 1] - pa[:, 1]

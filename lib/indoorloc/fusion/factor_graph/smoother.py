@@ -1,4 +1,4 @@
-"""The methods: ``smoother`` (batch, Levenberg-Marquardt over the whole log) and
+"""The methods: ``smoother`` (batch, Gauss-Newton over the whole log) and
 ``isam2`` (the same graph grown and updated as the robot drives)."""
 
 from __future__ import annotations
@@ -162,12 +162,13 @@ class BatchSmoother(Estimator):
             a, b = keys[k_read[sel]], i_read[sel]
             return motion.relative(a, b), motion.covariance(a, b)
 
-        fixed = g.NonlinearFactorGraph()
+        graph = g.NonlinearFactorGraph()
         values = g.Values()
         for f in builder.priors(self._pose0):
-            fixed.add(f)
-        for k, i in enumerate(keys):
-            values.insert(_X(k), _pose(g, ekf_pose[i]))
+            graph.add(f)
+        rows = zip(_X(np.arange(len(keys))).tolist(), ekf_pose[keys].tolist(), strict=True)
+        for key, row in rows:
+            values.insert(key, g.Pose2(*row))
         if len(fix):
             fx = builder.fix_arrays([rec.readings[n] for n in fix])
             chain = None
@@ -176,9 +177,9 @@ class BatchSmoother(Estimator):
             northstar = not any(c in rec.readings[fix[0]][2] for c in FIDUCIAL_COLUMNS)
             if gp.beacon_errors is not None and northstar:
                 travel = np.concatenate([[0.0], np.cumsum(np.abs(s["dP"]))])[i_read[fix]]
-                chain = self._frame_chain(builder, fx, travel, fixed, values)
+                chain = self._frame_chain(builder, fx, travel, graph, values)
             for f in builder.fixes(k_read[fix], *offset(fix), fx, chain):
-                fixed.add(f)
+                graph.add(f)
         sight = {
             "landmark_id": np.array([lm_ids[n] for n in obs], dtype=int),
             "range": np.array([float(rec.readings[n][2]["range"]) for n in obs]),
@@ -196,34 +197,32 @@ class BatchSmoother(Estimator):
         ssd = np.array([0.0, 0.0, gp.mount_yaw_std_rad if builder.mount_unknown else 0.0,
                         gp.range_offset_std_m])  # fmt: skip
         scale = np.concatenate([builder.cal_prior_std, np.where(ssd > 0, ssd, 1.0)])
-        last = None
+        last, last_gain = None, 0.0
         n_k = len(keys)
         odometry = sightings = cov = built = reading_sd = None
         floor = np.array([gp.motion_floor_std[0]] * 2 + [gp.motion_floor_std[1]])
+        n_fixed = graph.size()  # then the odometry, then the sightings
         for r in range(max(gp.calibration_rounds, 1)):
             self.rounds += 1
             # factors rebuilt only where the round's calibration moves them by more than
-            # a hundredth of their std (a rebuild costs as much as the solve)
+            # a hundredth of their std (a rebuild costs as much as the solve), in place
             if odometry is None or _moves(motion, keys, cal, cov, floor) > 0.01:
                 motion = _Motion(s, cal, self.front.params)
-                a, b = keys[:-1], keys[1:]
-                rel, cov = motion.relative(a, b), motion.covariance(a, b)
+                rel, cov, _ = motion.links(keys)
                 odometry = builder.odometry(np.arange(n_k - 1), np.arange(1, n_k), rel, cov)
+                _put(graph, n_fixed, odometry)
             state = np.concatenate([builder.sensor, np.log(builder.noise_scale)])
             if sightings is None or (np.abs(state - built) / reading_sd).max() > 0.01:
                 builder.landmarks_added = set()
                 sightings = builder.sightings(k_read[obs], off_obs, oc_obs, sight)
+                _put(graph, n_fixed + n_k - 1, sightings)
+                graph.resize(n_fixed + n_k - 1 + len(sightings))
                 built = state
                 lp = builder.landmark["params"]
                 vr0, vb0 = landmark_variances(lp, sight["range"], lp.fix_var_factor)
                 sd_r = float(np.sqrt(np.min(vr0 * builder.noise_scale[0]))) if len(obs) else 1.0
                 sd_b = math.sqrt(vb0 * builder.noise_scale[1])
                 reading_sd = np.array([sd_r, sd_r, sd_b, sd_r, 1.0, 1.0])
-            graph = g.NonlinearFactorGraph(fixed)
-            for f in odometry:
-                graph.add(f)
-            for f in sightings:
-                graph.add(f)
             if not r:  # one fill-reducing ordering: every round's graph has the same shape
                 ordering = g.Ordering.ColamdNonlinearFactorGraph(graph)
             values, gain = self._iterate(graph, values, ordering)
@@ -262,7 +261,12 @@ class BatchSmoother(Estimator):
                 last = step
             cal, builder.sensor = new[:3], new[3:]
             change = np.abs(step)
-            if change[0] < tol[0] and change[1:].max() < tol[1] and gain < gp.relative_tolerance:
+            # the error the rounds have yet to remove: the rounds converge linearly, each
+            # removing the fraction q of what the one before removed, so gain q / (1 - q)
+            q = min(gain / last_gain, 0.99) if last_gain > 0 else 0.99
+            last_gain = gain
+            left = gain * q / (1.0 - q)
+            if change[0] < tol[0] and change[1:].max() < tol[1] and left < gp.relative_tolerance:
                 break
         self.calibration_estimate = cal
         self.sensor_estimate = builder.sensor
@@ -320,16 +324,24 @@ class BatchSmoother(Estimator):
         return keep
 
     def _iterate(self, graph, values, ordering):
-        """One Levenberg-Marquardt iteration (GTSAM's) from ``values``, the variables
-        eliminated in ``ordering``; the new values and the fraction of the graph's error
-        it removed."""
+        """One Gauss-Newton iteration (GTSAM's) from ``values``, the variables eliminated
+        in ``ordering``, or, where that step raises the graph's error, one of
+        Levenberg-Marquardt's (which damps the step until it lowers the error; a fifth
+        dearer: it builds and solves the damped system); the new values and the
+        fraction of the graph's error removed."""
         g = _gtsam()
-        lm = g.LevenbergMarquardtParams()
-        lm.setMaxIterations(1)
-        lm.setOrdering(ordering)
-        opt = g.LevenbergMarquardtOptimizer(graph, values, lm)
+        gn = g.GaussNewtonParams()
+        gn.setMaxIterations(1)
+        gn.setOrdering(ordering)
+        opt = g.GaussNewtonOptimizer(graph, values, gn)
         before = opt.error()
         out = opt.optimize()
+        if opt.error() > before:
+            lm = g.LevenbergMarquardtParams()
+            lm.setMaxIterations(1)
+            lm.setOrdering(ordering)
+            opt = g.LevenbergMarquardtOptimizer(graph, values, lm)
+            out = opt.optimize()
         self.iterations += opt.iterations()
         return out, (before - opt.error()) / max(before, 1e-300)
 
@@ -462,10 +474,20 @@ class ISAM2Smoother(BatchSmoother):
         return self._current()[1].copy()
 
 
+def _put(graph, start: int, factors: list) -> None:
+    """Factors into ``graph`` from index ``start`` on: added at its end, or replacing
+    the factors there (the same factors rebuilt)."""
+    for i, f in enumerate(factors, start):
+        if i < graph.size():
+            graph.replace(i, f)
+        else:
+            graph.add(f)
+
+
 def _moves(motion: _Motion, keys, cal, cov, floor_std) -> float:
     """By how many of their std (at least ``floor_std``: m, m, rad) the odometry factors'
     measurements would move if rebuilt at calibration ``cal`` (first order, the largest
     over the factors)."""
-    d = motion.jacobian(keys[:-1], keys[1:]) @ (np.asarray(cal) - motion.cal)
+    d = motion.links(keys)[2] @ (np.asarray(cal) - motion.cal)
     var = np.maximum(np.diagonal(cov, axis1=1, axis2=2), np.square(floor_std))
     return float((np.abs(d) / np.sqrt(var)).max())
