@@ -171,11 +171,11 @@ def exp2():
 
 def test_smoother_is_consistent_on_simulated_experiment_2(exp2):
     # Northstar's slow frame error as variables of the graph: fixes taken as independent
-    # gave a NEES of 230 here; measured 5.1
+    # gave a NEES of 230 here; measured 5.3
     assert 1.5 <= exp2["nees_mean"] <= 6.0
 
 
-@pytest.mark.xfail(strict=True, reason="target missed: measured 0.61 % of distance (target 0.3)")
+@pytest.mark.xfail(strict=True, reason="target missed: measured 0.71 % of distance (target 0.3)")
 def test_smoother_meets_the_target_on_simulated_experiment_2(exp2):
     assert exp2["error_pct_of_distance"]["final"] <= 0.3
 
@@ -228,7 +228,7 @@ def mrclam():
 
 def test_mrclam_batch_is_consistent(mrclam):
     s = mrclam.scores.astype(float).loc["smoother"]
-    # measured 2.07
+    # measured 2.01
     assert 1.5 <= s["nees_mean"] <= 6.0
 
 
@@ -238,7 +238,12 @@ def test_mrclam_batch_meets_the_target(mrclam):
     assert mrclam.scores.astype(float).loc["smoother", "ate_rmse_m"] <= 0.045
 
 
-@pytest.mark.xfail(strict=True, reason="target missed: measured ATE 0.076 m (target 0.07)")
+@pytest.mark.xfail(
+    strict=True,
+    reason="target missed: measured ATE 0.076 m (target 0.07), the RTS smoother's errors in the "
+    "same spans (0.074 m); not the fixes' weight (a quarter of their variance: 0.0755 m) nor a "
+    "clock (fixes 0.04 s off the odometry; the track 0.15 s off the reference: 0.082 m)",
+)
 def test_enmt482_batch_meets_the_target():
     r = analyse(_log("enmt482"), ["smoother"], (), options={"smoother": REAL})
     assert r.scores.astype(float).loc["smoother", "ate_rmse_m"] <= 0.07
