@@ -128,6 +128,20 @@ def browser():
     shutil.rmtree(profile, ignore_errors=True)
 
 
+def _open(browser, site: str, path: str) -> None:
+    """Load ``path`` and make sure all of it arrived: under load a page was seen cut
+    short (its header there, its article and footer not), and the checks then read
+    the wrong document. A page whose file ends in the theme's footer is reloaded until
+    the footer is there, three tries at most."""
+    whole = 'class="bd-footer"' in (HTML / path).read_text(encoding="utf-8")
+    arrived = "return !!document.querySelector('footer.bd-footer')"
+    for _ in range(3):
+        browser.get(f"{site}/{path}")
+        if not whole or browser.execute_script(arrived):
+            return
+    pytest.fail(f"{path}: the page did not arrive whole in three tries")
+
+
 WAIT_FOR_MATHJAX = """
 const done = arguments[arguments.length - 1];
 if (!window.MathJax || !MathJax.startup) { done("no-mathjax"); return; }
@@ -181,7 +195,7 @@ PIPE_TABLE = re.compile(r"\|\s*:?-{3,}:?\s*\|")
 @pytest.mark.parametrize("file", toc_files())
 def test_page(site, browser, file):
     browser.get_log("browser")  # drop what the last page logged
-    browser.get(f"{site}/{file}.html")
+    _open(browser, site, f"{file}.html")
     math_nodes = browser.execute_script("return document.querySelectorAll('.math').length")
     status = browser.execute_async_script(WAIT_FOR_MATHJAX)
     if math_nodes:
@@ -243,7 +257,7 @@ def _console_errors(browser) -> list[str]:
 def test_page_is_clean(site, browser, file):
     """No console error, nothing from another site, no raw pipe table, .ipynb launch links."""
     browser.get_log("browser")
-    browser.get(f"{site}/{file}.html")
+    _open(browser, site, f"{file}.html")
     browser.execute_async_script(WAIT_FOR_MATHJAX)
     errors = _console_errors(browser)
     assert not errors, f"console errors: {errors[:3]}"
@@ -270,7 +284,7 @@ def test_page_is_clean(site, browser, file):
 
 @pytest.mark.parametrize("file", CONVERTED_PAGES)
 def test_figures_are_captioned_and_code_is_short(site, browser, file):
-    browser.get(f"{site}/{file}.html")
+    _open(browser, site, f"{file}.html")
     loose = browser.execute_script(UNCAPTIONED_IMAGES)
     assert not loose, f"images outside a captioned figure: {loose}"
     numbers = browser.execute_script(TABLE_CAPTION_NUMBERS)
@@ -308,7 +322,7 @@ def test_a_nameless_script_is_listed_once():
 
 
 def test_the_index_lists_the_glossary_and_the_chapters_topics(site, browser):
-    browser.get(f"{site}/genindex.html")
+    _open(browser, site, "genindex.html")
     entries = browser.execute_script(
         "return Array.from(document.querySelectorAll('article table.indextable a'))"
         ".map(a => [a.innerText.trim(), a.getAttribute('href')])"
@@ -320,7 +334,7 @@ def test_the_index_lists_the_glossary_and_the_chapters_topics(site, browser):
     # the chapters' own entries lead into the chapters, not only to the glossary
     chapters = {href.split("#")[0] for _, href in entries if href.startswith("notebooks/")}
     assert len(chapters) >= 12, sorted(chapters)
-    browser.get(f"{site}/notebooks/odometry.html")  # a chapter's sidebar leads to the index
+    _open(browser, site, "notebooks/odometry.html")  # a chapter's sidebar leads to the index
     toc_links = browser.execute_script(
         "return Array.from(document.querySelectorAll('nav a')).map(a => a.getAttribute('href'))"
     )
