@@ -124,6 +124,19 @@ def test_smoother_finds_a_range_offset_and_a_mount_yaw():
     assert evaluate(log.ground_truth, est)["ate_rmse_m"] < 1.1 * clean
 
 
+def test_smoother_finds_the_gyros_scale():
+    """A gyro that reads every turn 2 % long: the turn scale, a calibration unknown of
+    the graph, comes out at 1 / 1.02 (and at 1 on the gyro as logged)."""
+    log = cf.matched_log(np.random.default_rng(6), replace(MATCHED, duration_s=120.0))
+    gyro = log.streams["gyro"].copy()
+    gyro["omega_z"] *= 1.02
+    long = Log(log.meta, {**log.streams, "gyro": gyro})
+    for lg, truth in ((log, 1.0), (long, 1.0 / 1.02)):
+        f = make("smoother", lg, params=INDEPENDENT)
+        localize(lg, f)
+        assert abs(f.calibration_estimate[2] - truth) < 0.005
+
+
 def test_landmark_noise_from_residuals_finds_the_stated_noise_on_matched_data():
     """Sightings drawn with the noise the log states: the residuals give it back (the
     variance multipliers near 1), and a log that overstates it by a factor of 4 in
@@ -171,11 +184,18 @@ def exp2():
 
 def test_smoother_is_consistent_on_simulated_experiment_2(exp2):
     # Northstar's slow frame error as variables of the graph: fixes taken as independent
-    # gave a NEES of 230 here; measured 5.3
+    # gave a NEES of 230 here; measured 5.2
     assert 1.5 <= exp2["nees_mean"] <= 6.0
 
 
-@pytest.mark.xfail(strict=True, reason="target missed: measured 0.71 % of distance (target 0.3)")
+@pytest.mark.xfail(
+    strict=True,
+    reason="target missed: measured 0.57 % of distance (target 0.3; 0.71 % before the gyro's "
+    "scale was an unknown). The speed scale comes out 1.8 % above the simulated wheels' "
+    "(0.972 against 0.955): Northstar's frame near the projector stretches distances by about "
+    "that much, and to fixes and wheels a stretched frame and small wheels are one unknown; "
+    "with the speed scale held at the truth, 0.46 %",
+)
 def test_smoother_meets_the_target_on_simulated_experiment_2(exp2):
     assert exp2["error_pct_of_distance"]["final"] <= 0.3
 

@@ -10,9 +10,15 @@ import numpy as np
 
 from ...logs.sensors import sensor_mount
 from ..base import Estimator
-from ..ekf import BeaconErrorParams, BeaconGeometryParams, EKFParams, OdometryScaleParams
+from ..ekf import (
+    BeaconErrorParams,
+    BeaconGeometryParams,
+    EKFParams,
+    GyroScaleParams,
+    OdometryScaleParams,
+)
 from ..noise import beacon_variances, landmark_variances, resolve
-from .motion import _compose
+from .motion import _compose, gyro_turn_share
 from .readings import (
     _resolve_heading,
     beacon_rows,
@@ -84,6 +90,12 @@ class GraphParams:
     ``odometry_scales`` prior (10 %). UMBmark calibrates the wheels' ratio and the
     wheelbase, not their mean size (the simulated lab robot's is 4.5 % small), and
     velocity commands overstate the motion by about that much (Leung et al. 2011)."""
+    gyro_scale: GyroScaleParams = field(default_factory=GyroScaleParams)
+    """Prior std of the turn scale around 1 where the gyro gives the heading: the gyro's
+    scale-factor error (the log's ``[sensors.gyro.noise] scale_std`` where it states
+    it; else 2 %, a MEMS gyro's spec). A gyro that reads a turn half a per cent long
+    puts its error into every heading after it; the turns and the fixes after them
+    measure it."""
     mount_yaw_std_rad: float = math.radians(3.0)
     """Prior std of the yaw of a mount the log does not state, around the one it assumes:
     a camera mounted by eye points within a few degrees of ahead."""
@@ -175,6 +187,7 @@ class _GraphBuilder:
         self.cal0 = np.array([est.calibration["gyro_bias_rad_s"], 1.0, 1.0])
         k_sd = params.scale_std
         self.cal_prior_std = np.array([self.ekf_params.initial_bias_std_rad_s, k_sd, k_sd])
+        self.gyro_scale_std = resolve(est.meta, params.gyro_scale).std
         self.mount_unknown = not self.landmark["mount_stated"]
         self.sensor = np.array([*self.landmark["mount"], 0.0], dtype=float)
         """The landmark sensor's mount (x m, y m, yaw rad) and range offset (m, read less
@@ -182,6 +195,13 @@ class _GraphBuilder:
         self.landmarks_added: set[int] = set()
         self.noise_scale = np.ones(2)
         """Multipliers of the landmark sensor's stated (range, bearing) variances."""
+
+    def heading_source(self, steps: dict) -> None:
+        """The turn scale's prior std from the source that turned the robot: the gyro's
+        scale error where the gyro gave most of the turn (:func:`gyro_turn_share` of the
+        recorded ``steps``), else the wheels' turn scale's."""
+        if gyro_turn_share(steps) > 0.5:
+            self.cal_prior_std[2] = self.gyro_scale_std
 
     def priors(self, pose0) -> list:
         g, ep = _gtsam(), self.ekf_params

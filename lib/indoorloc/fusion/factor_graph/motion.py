@@ -1,7 +1,7 @@
 """The motion between keyframes, from the filter's recorded steps: dead reckoning (thesis
 Eq. 3-7), its covariance (the filter's Q propagated), the calibration ``C`` = (gyro bias
-rad/s, speed scale, turn scale) given the poses, and the output carried between
-keyframes. NumPy only."""
+rad/s, speed scale, turn scale of the heading's source) given the poses, and the output
+carried between keyframes. NumPy only."""
 
 from __future__ import annotations
 
@@ -32,17 +32,26 @@ def dead_reckoning(s: dict, cal) -> np.ndarray:
     """Poses (n + 1, 3) after each of the n steps, from the origin, for calibration
     ``cal`` = (gyro bias rad/s, speed scale, turn scale); heading unwrapped.
 
-    The heading increment is ``(w - b) dt`` on the gyro, ``k_w w dt`` on the wheels;
-    the travel ``k_v dP`` along the mid-point heading (thesis Eq. 3-7, 10).
+    The heading increment is ``k_w (w - b) dt`` on the gyro, ``k_w w dt`` on the wheels:
+    ``k_w`` scales the yaw rate of the source that gives the heading (the gyro's scale
+    error, ``1 / (1 + s)`` of thesis Eq. 10, or the wheels' turn scale); the travel
+    ``k_v dP`` along the mid-point heading (thesis Eq. 3-7).
     """
     b, kv, kw = cal
-    dth = np.where(s["gyro"], (s["w"] - b) * s["dt"], kw * s["w"] * s["dt"])
+    dth = kw * np.where(s["gyro"], s["w"] - b, s["w"]) * s["dt"]
     th = np.concatenate([[0.0], np.cumsum(dth)])
     m = th[:-1] + 0.5 * dth
     d = kv * s["dP"]
     x = np.concatenate([[0.0], np.cumsum(d * np.cos(m))])
     y = np.concatenate([[0.0], np.cumsum(d * np.sin(m))])
     return np.column_stack([x, y, th])
+
+
+def gyro_turn_share(s: dict) -> float:
+    """Share of the turn (sum of ``|w dt|``) made on the gyro's steps (0 without a turn)."""
+    turn = np.abs(s["w"] * s["dt"])
+    total = float(turn.sum())
+    return float(turn[s["gyro"]].sum()) / total if total > 0 else 0.0
 
 
 def _relative(track: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:

@@ -141,6 +141,7 @@ class BatchSmoother(Estimator):
             raise ValueError("smoother: the log has no motion step to build a graph on")
         s = _step_arrays(rec.steps)
         builder = _GraphBuilder(self.front, gp)
+        builder.heading_source(s)
         t_pose = np.concatenate([[self._t0], s["t"]])
         ekf_pose = np.vstack([self._pose0, s["ekf"]])
         keys = keyframes(s, gp)
