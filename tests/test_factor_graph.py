@@ -175,11 +175,24 @@ def test_frame_chain_is_the_gauss_markov_process():
 
 
 @pytest.fixture(scope="module")
-def exp2():
+def exp2_log():
     from indoorloc.experiments.fusion_thesis import simulated_run
 
-    log = simulated_run("exp2", seed=1)  # the chapter's seed
-    return evaluate(log.ground_truth, localize(log, "smoother"))
+    return simulated_run("exp2", seed=1)  # the chapter's seed
+
+
+@pytest.fixture(scope="module")
+def exp2(exp2_log):
+    return evaluate(exp2_log.ground_truth, localize(exp2_log, "smoother"))
+
+
+def test_simulated_speed_scale_is_the_true_path_over_the_odometrys(exp2_log):
+    from indoorloc.experiments.whole_log import simulated_speed_scale
+
+    odo, gt = exp2_log.streams["odometry"], exp2_log.ground_truth
+    travel = float(np.sum(np.abs(odo["v"].to_numpy()[1:]) * np.diff(odo["t"].to_numpy())))
+    path = float(np.hypot(*np.diff(gt[["x", "y"]].to_numpy(), axis=0).T).sum())
+    assert abs(simulated_speed_scale(exp2_log) - path / travel) < 0.002
 
 
 def test_smoother_is_consistent_on_simulated_experiment_2(exp2):
@@ -261,8 +274,11 @@ def test_mrclam_batch_meets_the_target(mrclam):
 @pytest.mark.xfail(
     strict=True,
     reason="target missed: measured ATE 0.076 m (target 0.07), the RTS smoother's errors in the "
-    "same spans (0.074 m); not the fixes' weight (a quarter of their variance: 0.0755 m) nor a "
-    "clock (fixes 0.04 s off the odometry; the track 0.15 s off the reference: 0.082 m)",
+    "same spans (0.074 m); not the fixes' weight (a quarter of their variance: 0.0755 m), nor a "
+    "clock (fixes 0.04 s off the odometry; the track 0.15 s off the reference: 0.082 m), nor "
+    "the point the reference follows (the ATE is least at the calibrated camera, 0.129 m behind "
+    "the axle; 2-3 cm either way: 0.080 m), nor the gyro's scale (no gyro: on-board odometry); the "
+    "reference scatters about the odometry by 1.6 cm over 2 s, too little to explain it",
 )
 def test_enmt482_batch_meets_the_target():
     r = analyse(_log("enmt482"), ["smoother"], (), options={"smoother": REAL})

@@ -12,7 +12,7 @@ from ..fusion.smoother import smooth
 from ..logs import Log
 from ..report import _score, reported_track
 
-__all__ = ["METHODS", "compare"]
+__all__ = ["METHODS", "compare", "simulated_speed_scale"]
 
 METHODS = ("ekf", "ekf+rts", "smoother", "isam2")
 """The online filter, its RTS smoother, the batch graph, the incremental graph."""
@@ -50,3 +50,13 @@ def compare(log: Log, methods=METHODS, options: dict | None = None) -> dict:
             "time per message (us)": 1e6 * run_s / max(n_msgs, 1),
         }
     return {"estimates": estimates, "table": pd.DataFrame(rows).T, "filters": filters}
+
+
+def simulated_speed_scale(log: Log) -> float:
+    """The speed scale a simulated log's wheels truly have: the simulated robot's mean
+    wheel diameter (``[source.robot_true]``) over the one its ``[robot]`` table states,
+    which the odometry assumes. What the graph's speed scale would find from perfect
+    fixes."""
+    true = log.meta["source"]["robot_true"]
+    mean = 0.5 * (true["wheel_diameter_left_m"] + true["wheel_diameter_right_m"])
+    return mean / float(log.meta["robot"]["wheel_diameter_m"])
