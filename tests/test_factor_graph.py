@@ -8,12 +8,14 @@ import sys
 from dataclasses import replace
 
 import numpy as np
+import pandas as pd
 import pytest
 
 from indoorloc import datasets
 from indoorloc.evaluation import evaluate
 from indoorloc.experiments import consistent_filter as cf
 from indoorloc.fusion import localize, make, method_names
+from indoorloc.fusion.base import COV_COLUMNS
 from indoorloc.fusion.ekf import SCALE_EKF_PARAMS, EKFParams, process_noise, unicycle_step
 from indoorloc.fusion.factor_graph import GraphParams, _Motion, dead_reckoning, frame_chain
 from indoorloc.logs import Log
@@ -213,6 +215,39 @@ def test_smoother_meets_the_target_on_simulated_experiment_2(exp2):
     assert exp2["error_pct_of_distance"]["final"] <= 0.3
 
 
+def _straight_log(fix_t):
+    """A robot driving along x at 1 m/s for 100 s, its reference, and beacon fixes at
+    ``fix_t``."""
+    t = np.arange(0.0, 100.0, 0.1)
+    gt = pd.DataFrame({"t": t, "x": t, "y": 0.0, "theta": 0.0})
+    fixes = pd.DataFrame({"t": fix_t, "x": fix_t, "y": 0.0, "theta": 0.0})
+    return Log({}, {"ground_truth": gt, "beacon": fixes}), gt
+
+
+def test_error_by_fix_gap_splits_the_error_where_the_fixes_are():
+    from indoorloc.experiments.whole_log import error_by_fix_gap
+
+    log, gt = _straight_log(np.arange(0.0, 50.0, 0.5))  # fixes in the first half only
+    est = gt.copy()
+    # 1 cm within 5 s of a fix (to t = 54.5 s), 10 cm farther (454 of the 1000 rows)
+    est["y"] = np.where(gt["t"] < 54.55, 0.01, 0.1)
+    r = error_by_fix_gap(log, est, gap_s=5.0)
+    assert abs(r["near_ate_m"] - 0.01) < 1e-9 and abs(r["far_ate_m"] - 0.1) < 1e-9
+    assert abs(r["far_time_share"] - 0.454) < 1e-9
+    assert abs(r["far_error_share"] - 454 * 1e-2 / (454 * 1e-2 + 546 * 1e-4)) < 1e-9
+
+
+def test_final_std_pct_is_the_last_std_over_the_distance():
+    from indoorloc.experiments.whole_log import final_std_pct
+
+    log, gt = _straight_log(np.array([0.0]))
+    est = gt.copy()
+    for c, v in zip(COV_COLUMNS, (9e-4, 0.0, 0.0, 16e-4, 0.0, 1e-4), strict=True):
+        est[c] = v
+    # 5 cm over the 99.9 m travelled
+    assert abs(final_std_pct(log, est) - 100 * 0.05 / 99.9) < 1e-9
+
+
 def test_beacon_factor_weighs_the_fix_in_the_room_frame():
     """A fix of a sensor mounted off the axle, as GTSAM's pose prior on the robot: for a
     small error of the robot's pose, the factor's cost is the fix's room-frame
@@ -274,11 +309,14 @@ def test_mrclam_batch_meets_the_target(mrclam):
 @pytest.mark.xfail(
     strict=True,
     reason="target missed: measured ATE 0.076 m (target 0.07), the RTS smoother's errors in the "
-    "same spans (0.074 m); not the fixes' weight (a quarter of their variance: 0.0755 m), nor a "
-    "clock (fixes 0.04 s off the odometry; the track 0.15 s off the reference: 0.082 m), nor "
-    "the point the reference follows (the ATE is least at the calibrated camera, 0.129 m behind "
-    "the axle; 2-3 cm either way: 0.080 m), nor the gyro's scale (no gyro: on-board odometry); the "
-    "reference scatters about the odometry by 1.6 cm over 2 s, too little to explain it",
+    "same spans (0.074 m). Within 1 s of a fix 0.069 m; more than 10 s from one 0.122 m "
+    "(24 % of the squared error in 10 % of the time), where (465-510 s) the reference's "
+    "heading follows the odometry's to 0.02 deg per 10 s: both dead-reckon there. Ruled "
+    "out: the fixes' weight (a quarter of their variance: 0.0755 m), a clock (fixes 0.04 "
+    "s off the odometry; the track 0.15 s off the reference: 0.082 m), the point the "
+    "reference follows (least ATE at the calibrated camera, 0.129 m behind the axle; 2-3 "
+    "cm either way: 0.080 m), the turn scale (held at 1: 0.0766 m); the reference "
+    "scatters about the odometry by 1.6 cm over 2 s",
 )
 def test_enmt482_batch_meets_the_target():
     r = analyse(_log("enmt482"), ["smoother"], (), options={"smoother": REAL})

@@ -3,16 +3,19 @@ and iSAM2 side by side on one log (accuracy, NEES, run time)."""
 
 from __future__ import annotations
 
+import math
 import time
 
+import numpy as np
 import pandas as pd
 
+from ..evaluation import associate, evaluate
 from ..fusion import localize, make
 from ..fusion.smoother import smooth
 from ..logs import Log
-from ..report import _score, reported_track
+from ..report import _score, reported_track, scored_mask
 
-__all__ = ["METHODS", "compare", "simulated_speed_scale"]
+__all__ = ["METHODS", "compare", "error_by_fix_gap", "final_std_pct", "simulated_speed_scale"]
 
 METHODS = ("ekf", "ekf+rts", "smoother", "isam2")
 """The online filter, its RTS smoother, the batch graph, the incremental graph."""
@@ -60,3 +63,33 @@ def simulated_speed_scale(log: Log) -> float:
     true = log.meta["source"]["robot_true"]
     mean = 0.5 * (true["wheel_diameter_left_m"] + true["wheel_diameter_right_m"])
     return mean / float(log.meta["robot"]["wheel_diameter_m"])
+
+
+def final_std_pct(log: Log, estimate: pd.DataFrame) -> float:
+    """The estimate's own position std at its last instant, ``sqrt(P_xx + P_yy)``, in
+    per cent of the distance travelled (the scale the final error is read on): an
+    estimate that is consistent ends within it about two times in three."""
+    last = estimate.iloc[-1]
+    sd = math.sqrt(float(last["cov_xx"]) + float(last["cov_yy"]))
+    return 100.0 * sd / evaluate(log.ground_truth, estimate)["distance_m"]
+
+
+def error_by_fix_gap(log: Log, estimate: pd.DataFrame, gap_s: float) -> dict:
+    """Where an estimate of the base makes its error, scored as :func:`compare` scores
+    (at the point the reference follows, outside its jumps): the ATE (m) of the instants
+    within ``gap_s`` of a beacon fix (``near``) and farther (``far``, dead reckoning
+    between fixes), and the far instants' shares of the time and of the squared error."""
+    a = associate(log.ground_truth, reported_track(log, estimate))
+    keep = scored_mask(log.ground_truth, a.t_s)
+    t, e2 = a.t_s[keep], a.position_error_m[keep] ** 2
+    tb = np.sort(log.streams["beacon"]["t"].to_numpy(dtype=float))
+    i = np.searchsorted(tb, t)
+    before, after = tb[np.clip(i - 1, 0, len(tb) - 1)], tb[np.clip(i, 0, len(tb) - 1)]
+    far = np.minimum(np.abs(t - before), np.abs(after - t)) > gap_s
+    rms = lambda m: float(np.sqrt(e2[m].mean())) if m.any() else math.nan  # noqa: E731
+    return {
+        "near_ate_m": rms(~far),
+        "far_ate_m": rms(far),
+        "far_time_share": float(far.mean()),
+        "far_error_share": float(e2[far].sum() / e2.sum()),
+    }
