@@ -209,7 +209,8 @@ def test_smoother_is_consistent_on_simulated_experiment_2(exp2):
     "scale was an unknown). The speed scale comes out 1.8 % above the simulated wheels' "
     "(0.972 against 0.955): Northstar's frame near the projector stretches distances by about "
     "that much, and to fixes and wheels a stretched frame and small wheels are one unknown; "
-    "with the speed scale held at the truth, 0.46 %",
+    "with the speed scale held at the truth, 0.46 %. The graph's own final std is 0.41 % of "
+    "the distance: a consistent estimate would end beyond 0.3 % 58 times in 100",
 )
 def test_smoother_meets_the_target_on_simulated_experiment_2(exp2):
     assert exp2["error_pct_of_distance"]["final"] <= 0.3
