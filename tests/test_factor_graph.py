@@ -316,8 +316,9 @@ def test_mrclam_batch_meets_the_target(mrclam):
     "out: the fixes' weight (a quarter of their variance: 0.0755 m), a clock (fixes 0.04 "
     "s off the odometry; the track 0.15 s off the reference: 0.082 m), the point the "
     "reference follows (least ATE at the calibrated camera, 0.129 m behind the axle; 2-3 "
-    "cm either way: 0.080 m), the turn scale (held at 1: 0.0766 m); the reference "
-    "scatters about the odometry by 1.6 cm over 2 s",
+    "cm either way: 0.080 m), the turn scale (held at 1: 0.0766 m), a fix noise growing "
+    "with the range squared (2.5 cm at 1 m: 0.079 m), the fixes' heading (left out: 0.081"
+    " m); the reference scatters about the odometry by 1.6 cm over 2 s",
 )
 def test_enmt482_batch_meets_the_target():
     r = analyse(_log("enmt482"), ["smoother"], (), options={"smoother": REAL})
