@@ -95,7 +95,8 @@ class GraphParams:
     scale-factor error (the log's ``[sensors.gyro.noise] scale_std`` where it states
     it; else 2 %, a MEMS gyro's spec). A gyro that reads a turn half a per cent long
     puts its error into every heading after it; the turns and the fixes after them
-    measure it."""
+    measure it. Only the std is used: the scale is one constant over the log (the time
+    constant is the filter's, whose state forgets)."""
     mount_yaw_std_rad: float = math.radians(3.0)
     """Prior std of the yaw of a mount the log does not state, around the one it assumes:
     a camera mounted by eye points within a few degrees of ahead."""
