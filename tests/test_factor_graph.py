@@ -8,12 +8,14 @@ import sys
 from dataclasses import replace
 
 import numpy as np
+import pandas as pd
 import pytest
 
 from indoorloc import datasets
 from indoorloc.evaluation import evaluate
 from indoorloc.experiments import consistent_filter as cf
 from indoorloc.fusion import localize, make, method_names
+from indoorloc.fusion.base import COV_COLUMNS
 from indoorloc.fusion.ekf import SCALE_EKF_PARAMS, EKFParams, process_noise, unicycle_step
 from indoorloc.fusion.factor_graph import GraphParams, _Motion, dead_reckoning, frame_chain
 from indoorloc.logs import Log
@@ -124,6 +126,19 @@ def test_smoother_finds_a_range_offset_and_a_mount_yaw():
     assert evaluate(log.ground_truth, est)["ate_rmse_m"] < 1.1 * clean
 
 
+def test_smoother_finds_the_gyros_scale():
+    """A gyro that reads every turn 2 % long: the turn scale, a calibration unknown of
+    the graph, comes out at 1 / 1.02 (and at 1 on the gyro as logged)."""
+    log = cf.matched_log(np.random.default_rng(6), replace(MATCHED, duration_s=120.0))
+    gyro = log.streams["gyro"].copy()
+    gyro["omega_z"] *= 1.02
+    long = Log(log.meta, {**log.streams, "gyro": gyro})
+    for lg, truth in ((log, 1.0), (long, 1.0 / 1.02)):
+        f = make("smoother", lg, params=INDEPENDENT)
+        localize(lg, f)
+        assert abs(f.calibration_estimate[2] - truth) < 0.005
+
+
 def test_landmark_noise_from_residuals_finds_the_stated_noise_on_matched_data():
     """Sightings drawn with the noise the log states: the residuals give it back (the
     variance multipliers near 1), and a log that overstates it by a factor of 4 in
@@ -162,22 +177,76 @@ def test_frame_chain_is_the_gauss_markov_process():
 
 
 @pytest.fixture(scope="module")
-def exp2():
+def exp2_log():
     from indoorloc.experiments.fusion_thesis import simulated_run
 
-    log = simulated_run("exp2", seed=1)  # the chapter's seed
-    return evaluate(log.ground_truth, localize(log, "smoother"))
+    return simulated_run("exp2", seed=1)  # the chapter's seed
+
+
+@pytest.fixture(scope="module")
+def exp2(exp2_log):
+    return evaluate(exp2_log.ground_truth, localize(exp2_log, "smoother"))
+
+
+def test_simulated_speed_scale_is_the_true_path_over_the_odometrys(exp2_log):
+    from indoorloc.experiments.whole_log import simulated_speed_scale
+
+    odo, gt = exp2_log.streams["odometry"], exp2_log.ground_truth
+    travel = float(np.sum(np.abs(odo["v"].to_numpy()[1:]) * np.diff(odo["t"].to_numpy())))
+    path = float(np.hypot(*np.diff(gt[["x", "y"]].to_numpy(), axis=0).T).sum())
+    assert abs(simulated_speed_scale(exp2_log) - path / travel) < 0.002
 
 
 def test_smoother_is_consistent_on_simulated_experiment_2(exp2):
     # Northstar's slow frame error as variables of the graph: fixes taken as independent
-    # gave a NEES of 230 here; measured 5.3
+    # gave a NEES of 230 here; measured 5.2
     assert 1.5 <= exp2["nees_mean"] <= 6.0
 
 
-@pytest.mark.xfail(strict=True, reason="target missed: measured 0.71 % of distance (target 0.3)")
+@pytest.mark.xfail(
+    strict=True,
+    reason="target missed: measured 0.57 % of distance (target 0.3; 0.71 % before the gyro's "
+    "scale was an unknown). The speed scale comes out 1.8 % above the simulated wheels' "
+    "(0.972 against 0.955): Northstar's frame near the projector stretches distances by about "
+    "that much, and to fixes and wheels a stretched frame and small wheels are one unknown; "
+    "with the speed scale held at the truth, 0.46 %. The graph's own final std is 0.41 % of "
+    "the distance: a consistent estimate would end beyond 0.3 % 58 times in 100",
+)
 def test_smoother_meets_the_target_on_simulated_experiment_2(exp2):
     assert exp2["error_pct_of_distance"]["final"] <= 0.3
+
+
+def _straight_log(fix_t):
+    """A robot driving along x at 1 m/s for 100 s, its reference, and beacon fixes at
+    ``fix_t``."""
+    t = np.arange(0.0, 100.0, 0.1)
+    gt = pd.DataFrame({"t": t, "x": t, "y": 0.0, "theta": 0.0})
+    fixes = pd.DataFrame({"t": fix_t, "x": fix_t, "y": 0.0, "theta": 0.0})
+    return Log({}, {"ground_truth": gt, "beacon": fixes}), gt
+
+
+def test_error_by_fix_gap_splits_the_error_where_the_fixes_are():
+    from indoorloc.experiments.whole_log import error_by_fix_gap
+
+    log, gt = _straight_log(np.arange(0.0, 50.0, 0.5))  # fixes in the first half only
+    est = gt.copy()
+    # 1 cm within 5 s of a fix (to t = 54.5 s), 10 cm farther (454 of the 1000 rows)
+    est["y"] = np.where(gt["t"] < 54.55, 0.01, 0.1)
+    r = error_by_fix_gap(log, est, gap_s=5.0)
+    assert abs(r["near_ate_m"] - 0.01) < 1e-9 and abs(r["far_ate_m"] - 0.1) < 1e-9
+    assert abs(r["far_time_share"] - 0.454) < 1e-9
+    assert abs(r["far_error_share"] - 454 * 1e-2 / (454 * 1e-2 + 546 * 1e-4)) < 1e-9
+
+
+def test_final_std_pct_is_the_last_std_over_the_distance():
+    from indoorloc.experiments.whole_log import final_std_pct
+
+    log, gt = _straight_log(np.array([0.0]))
+    est = gt.copy()
+    for c, v in zip(COV_COLUMNS, (9e-4, 0.0, 0.0, 16e-4, 0.0, 1e-4), strict=True):
+        est[c] = v
+    # 5 cm over the 99.9 m travelled
+    assert abs(final_std_pct(log, est) - 100 * 0.05 / 99.9) < 1e-9
 
 
 def test_beacon_factor_weighs_the_fix_in_the_room_frame():
@@ -241,8 +310,15 @@ def test_mrclam_batch_meets_the_target(mrclam):
 @pytest.mark.xfail(
     strict=True,
     reason="target missed: measured ATE 0.076 m (target 0.07), the RTS smoother's errors in the "
-    "same spans (0.074 m); not the fixes' weight (a quarter of their variance: 0.0755 m) nor a "
-    "clock (fixes 0.04 s off the odometry; the track 0.15 s off the reference: 0.082 m)",
+    "same spans (0.074 m). Within 1 s of a fix 0.069 m; more than 10 s from one 0.122 m "
+    "(24 % of the squared error in 10 % of the time), where (465-510 s) the reference's "
+    "heading follows the odometry's to 0.02 deg per 10 s: both dead-reckon there. Ruled "
+    "out: the fixes' weight (a quarter of their variance: 0.0755 m), a clock (fixes 0.04 "
+    "s off the odometry; the track 0.15 s off the reference: 0.082 m), the point the "
+    "reference follows (least ATE at the calibrated camera, 0.129 m behind the axle; 2-3 "
+    "cm either way: 0.080 m), the turn scale (held at 1: 0.0766 m), a fix noise growing "
+    "with the range squared (2.5 cm at 1 m: 0.079 m), the fixes' heading (left out: 0.081"
+    " m); the reference scatters about the odometry by 1.6 cm over 2 s",
 )
 def test_enmt482_batch_meets_the_target():
     r = analyse(_log("enmt482"), ["smoother"], (), options={"smoother": REAL})
