@@ -155,9 +155,18 @@ def _gaussian(cov):
     return _gtsam().noiseModel.Gaussian.Covariance(np.asarray(cov, dtype=float))
 
 
-def _robust(cov, k: float):
+def _models(cov, huber_k: float | None = None) -> list:
+    """GTSAM noise models of the covariances ``cov`` (n, d, d), built in bulk: their
+    square-root information matrices ``R`` (upper, ``R^T R = cov^-1``) in one NumPy call,
+    each handed to GTSAM as it is (its ``Covariance`` factors every matrix again, at three
+    times the cost per model); with ``huber_k``, each inside one shared Huber kernel."""
     g = _gtsam()
-    return g.noiseModel.Robust.Create(g.noiseModel.mEstimator.Huber.Create(k), _gaussian(cov))
+    R = np.linalg.cholesky(np.linalg.inv(np.asarray(cov, dtype=float))).transpose(0, 2, 1)
+    S = g.noiseModel.Gaussian.SqrtInformation
+    if huber_k is None:
+        return [S(r, False) for r in R]
+    rob, robust = g.noiseModel.mEstimator.Huber.Create(huber_k), g.noiseModel.Robust.Create
+    return [robust(rob, S(r, False)) for r in R]
 
 
 class _GraphBuilder:
@@ -195,11 +204,11 @@ class _GraphBuilder:
         g = _gtsam()
         fl = np.square([*self.p.motion_floor_std[:1]] * 2 + [self.p.motion_floor_std[1]])
         cov = cov + np.diag(fl)
-        B, P, G = g.BetweenFactorPose2, g.Pose2, g.noiseModel.Gaussian.Covariance
+        B, P = g.BetweenFactorPose2, g.Pose2
         return [
-            B(a, b, P(*r), G(c))
-            for a, b, r, c in zip(_X(np.asarray(ki)).tolist(), _X(np.asarray(kj)).tolist(),
-                                  rel.tolist(), cov, strict=True)
+            B(a, b, P(*r), m)
+            for a, b, r, m in zip(_X(np.asarray(ki)).tolist(), _X(np.asarray(kj)).tolist(),
+                                  rel.tolist(), _models(cov), strict=True)
         ]  # fmt: skip
 
     def sightings(self, k, off, off_cov, d) -> list:
@@ -212,14 +221,13 @@ class _GraphBuilder:
         bearing, rng, cov, ok = landmark_rows(
             self.sensor, off, off_cov, d["range"], d["bearing"], vr, vb
         )
-        rob = g.noiseModel.mEstimator.Huber.Create(self.p.huber_k)
-        R, G = g.noiseModel.Robust.Create, g.noiseModel.Gaussian.Covariance
         out = []
         ids = d["landmark_id"][ok]
         rows = zip(_X(np.asarray(k)[ok]).tolist(), _L(ids).tolist(), ids.tolist(),
-                   bearing[ok].tolist(), rng[ok].tolist(), cov[ok], strict=True)  # fmt: skip
-        for x, lj, j, be, ra, c in rows:
-            out.append(g.BearingRangeFactor2D(x, lj, g.Rot2(be), ra, R(rob, G(c))))
+                   bearing[ok].tolist(), rng[ok].tolist(), _models(cov[ok], self.p.huber_k),
+                   strict=True)  # fmt: skip
+        for x, lj, j, be, ra, m in rows:
+            out.append(g.BearingRangeFactor2D(x, lj, g.Rot2(be), ra, m))
             if j not in self.landmarks_added:
                 self.landmarks_added.add(j)
                 sd = self.std_map.get(j, (self.p.landmark_map_std_m,) * 2)
@@ -261,25 +269,26 @@ class _GraphBuilder:
         z, v, pred_th, free = fx["z"], fx["v"], fx["pred_th"], fx["free"]
         be = self.p.beacon_errors
         white = be.white_frac if (chain is not None and be is not None) else 1.0
-        rob = g.noiseModel.mEstimator.Huber.Create(self.p.huber_k)
-        R, G, P = g.noiseModel.Robust.Create, g.noiseModel.Gaussian.Covariance, g.Pose2
+        hk, P = self.p.huber_k, g.Pose2
         out = []
         k = np.asarray(k)
         if free.any():  # heading free: the fix's whole variance, on its own
             t, cov = position_fix_rows(M, off[free], off_cov[free], z[free], v[free], pred_th[free])
-            for x, tt, zz, c in zip(_X(k[free]).tolist(), t, z[free, :2], cov, strict=True):
-                out.append(g.KnownLandmarkFactorPose2(x, zz, tt, R(rob, G(c))))
+            rows = zip(_X(k[free]).tolist(), t, z[free, :2], _models(cov, hk), strict=True)
+            for x, tt, zz, m in rows:
+                out.append(g.KnownLandmarkFactorPose2(x, zz, tt, m))
         hd = ~free  # heading resolved
         Xz, cov = beacon_rows(M, off[hd], off_cov[hd], z[hd], white * v[hd])
         if chain is None:
-            for x, xz, c in zip(_X(k[hd]).tolist(), Xz.tolist(), cov, strict=True):
-                out.append(g.PriorFactorPose2(x, P(*xz), R(rob, G(c))))
+            for x, xz, m in zip(_X(k[hd]).tolist(), Xz.tolist(), _models(cov, hk), strict=True):
+                out.append(g.PriorFactorPose2(x, P(*xz), m))
             return out
         node, centre = chain[0][hd], chain[1][hd]
         Xz[:, :2] -= centre  # the pose seen from the frame variable, T(c) E
-        rows = zip(_F(node).tolist(), _X(k[hd]).tolist(), Xz.tolist(), cov, strict=True)
-        for f, x, xz, c in rows:
-            out.append(g.BetweenFactorPose2(f, x, P(*xz), R(rob, G(c))))
+        rows = zip(_F(node).tolist(), _X(k[hd]).tolist(), Xz.tolist(), _models(cov, hk),
+                   strict=True)  # fmt: skip
+        for f, x, xz, m in rows:
+            out.append(g.BetweenFactorPose2(f, x, P(*xz), m))
         return out
 
     def frame_factors(self, centre, d, slow) -> list:
