@@ -124,6 +124,54 @@ def test_smoother_finds_a_range_offset_and_a_mount_yaw():
     assert evaluate(log.ground_truth, est)["ate_rmse_m"] < 1.1 * clean
 
 
+def test_mount_yaw_is_solved_with_the_poses():
+    """A camera turned by 2 deg on a log that does not state its mount: the yaw is a
+    variable of the graph, found within 3 of its marginal std (measured 1.995 deg, std
+    0.39 deg), in a few rounds, not at the cap (poses and yaw solved in turn crawl)."""
+    log = cf.matched_log(np.random.default_rng(5), MATCHED)
+    obs = log.streams["landmark_obs"].copy()
+    obs["bearing"] -= math.radians(2.0)
+    meta = {**log.meta, "source": {**log.meta.get("source", {}), "landmark_mount_stated": False}}
+    biased = Log(meta, {**log.streams, "landmark_obs": obs})
+    f = make("smoother", biased, params=INDEPENDENT)
+    localize(biased, f)
+    sd = math.sqrt(f.sensor_cov[2, 2])
+    assert 0.0 < sd < math.radians(0.5)
+    assert abs(f.sensor_estimate[2] - math.radians(2.0)) < 3.0 * sd
+    assert f.rounds <= 6 < INDEPENDENT.calibration_rounds
+
+
+def test_linearised_sighting_is_gtsams_bearing_range_factor():
+    """The sightings linearised with the mount's unknowns (:func:`_linear_sightings`) are
+    GTSAM's own bearing-range factor linearised, plus the unknowns' columns."""
+    import gtsam
+
+    from indoorloc.fusion.factor_graph.graph import _L, _S, _X, _linear_sightings, _models
+
+    rng = np.random.default_rng(1)
+    n = 6
+    X = np.column_stack([rng.normal(size=(n, 2)), rng.uniform(-3.0, 3.0, n)])
+    L = 3.0 * rng.normal(size=(n, 2))
+    bearing, rng_m = rng.uniform(-1.0, 1.0, n), rng.uniform(1.0, 4.0, n)
+    cov = np.tile([[2e-3, 1e-4], [1e-4, 1e-2]], (n, 1, 1))
+    dz = rng.normal(size=(n, 2, 2))
+    v = gtsam.Values()
+    for i in range(n):
+        v.insert(_X(i), gtsam.Pose2(*X[i]))
+        v.insert(_L(i), L[i])
+    v.insert(_S(), np.zeros(2))
+    k = np.arange(n)
+    lin = _linear_sightings(k, k, X, L, bearing, rng_m, cov, dz, 1e9, v)
+    for i, (f, m) in enumerate(zip(lin, _models(cov), strict=True)):
+        own = gtsam.BearingRangeFactor2D(_X(i), _L(i), gtsam.Rot2(bearing[i]), rng_m[i], m)
+        A, b = own.linearize(v).jacobian()
+        A2, b2 = f.linearize(v).jacobian()
+        assert np.abs(A2[:, :5] - A).max() < 1e-12 and np.abs(b2 - b).max() < 1e-12
+        # the unknowns' columns: the whitened measurement's change, with the sign of h - z
+        W = np.linalg.cholesky(np.linalg.inv(cov[i])).T
+        assert np.abs(A2[:, 5:] + W @ dz[i]).max() < 1e-12
+
+
 def test_landmark_noise_from_residuals_finds_the_stated_noise_on_matched_data():
     """Sightings drawn with the noise the log states: the residuals give it back (the
     variance multipliers near 1), and a log that overstates it by a factor of 4 in

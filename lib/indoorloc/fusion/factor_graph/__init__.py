@@ -40,15 +40,22 @@ instant the filter reports, covariance included (:func:`.motion._carry`).
 
 The calibration unknowns of the motion, ``C`` = (gyro bias rad/s, odometry speed scale,
 odometry turn scale), one vector for the log (thesis Eq. 9: the bias is constant), and
-the landmark sensor's range offset and (where the log does not state it) mount yaw are
-solved with the poses by rounds: one Gauss-Newton iteration of the graph at the current
-calibration (Levenberg-Marquardt's where that step raises the error), then the
-calibration that minimises the same factors given the poses, in closed form
-(:func:`.motion.calibration_update`, :func:`.readings.sensor_update`; the standstill
-gyro samples read the bias as the filter's zero-rate update does). The odometry factors
-depend on ``C`` through the whole integration, which no native factor expresses; the
-rounds keep every factor GTSAM's own and converge with the poses, each costing one
-linear solve.
+the landmark sensor's range offset are solved with the poses by rounds: one
+Gauss-Newton iteration of the graph at the current calibration (Levenberg-Marquardt's
+where that step raises the error), then the calibration that minimises the same
+factors given the poses, in closed form (:func:`.motion.calibration_update`,
+:func:`.readings.sensor_update`; the standstill gyro samples read the bias as the
+filter's zero-rate update does). The odometry factors depend on ``C`` through the whole
+integration, which no native factor expresses; the rounds keep them GTSAM's own and
+converge with the poses, each costing one linear solve.
+
+Where the log does not state the landmark sensor's mount, its yaw and range offset are
+a variable of the graph, ``S``: the poses' headings absorb most of a change of the yaw,
+so solved in turn the two crawl (MRCLAM's ran into the round cap, 15); solved together
+they converge in a few rounds. GTSAM's Python has no bearing-range factor through an
+unknown mount, so those sightings are linear factors of (pose, landmark, ``S``),
+relinearised every round (:func:`.graph._linear_sightings`); their Jacobians are those
+of GTSAM's own factor (a test checks them to 1e-12).
 
 ``smoother`` solves the graph in batch from the EKF's estimate and reports each pose
 with its marginal covariance, so its NEES means what a filter's does. ``isam2`` adds

@@ -8,6 +8,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ...geometry import wrap_angle
 from ...logs.sensors import sensor_mount
 from ..base import Estimator
 from ..ekf import BeaconErrorParams, BeaconGeometryParams, EKFParams, OdometryScaleParams
@@ -57,6 +58,10 @@ def _G():
 
 def _O():
     return _key("o", 0)
+
+
+def _S():
+    return _key("s", 0)
 
 
 @dataclass(frozen=True)
@@ -211,23 +216,55 @@ class _GraphBuilder:
                                   rel.tolist(), _models(cov), strict=True)
         ]  # fmt: skip
 
-    def sightings(self, k, off, off_cov, d) -> list:
-        """Bearing-range factors of sightings (``d``: arrays ``landmark_id``, ``range``,
-        ``bearing``) from keyframes ``k`` (:func:`landmark_rows`), and a prior on each
-        landmark the first time it is seen."""
+    def sensor_prior(self) -> list:
+        """The prior of the landmark sensor's unknowns solved with the poses where the log
+        does not state its mount, the variable ``S`` = (mount yaw rad, range offset m): the
+        yaw the log assumes (:attr:`GraphParams.mount_yaw_std_rad`) and no offset
+        (:attr:`GraphParams.range_offset_std_m`)."""
+        g, p = _gtsam(), self.p
+        mean = np.array([self.landmark["mount"][2], 0.0])
+        sd = np.array([p.mount_yaw_std_rad, p.range_offset_std_m])
+        return [g.PriorFactorVector(_S(), mean, g.noiseModel.Diagonal.Sigmas(sd))]
+
+    def sightings(self, k, off, off_cov, d, values=None, kposes=None) -> list:
+        """Factors of sightings (``d``: arrays ``landmark_id``, ``range``, ``bearing``) from
+        keyframes ``k`` (:func:`landmark_rows`), and a prior on each landmark the first
+        time it is seen: GTSAM's bearing-range factors through the sensor's mount as it
+        stands, or, with ``values`` (which hold ``S``, :meth:`sensor_prior`) and the
+        keyframe poses ``kposes`` (n_k, 3) in them, factors of the keyframe, the landmark
+        and ``S``, linearised at ``values`` (:func:`_linear_sightings`)."""
         g, lm = _gtsam(), self.landmark
         vr, vb = landmark_variances(lm["params"], d["range"], lm["params"].fix_var_factor)
         vr, vb = vr * self.noise_scale[0], vb * self.noise_scale[1]
-        bearing, rng, cov, ok = landmark_rows(
-            self.sensor, off, off_cov, d["range"], d["bearing"], vr, vb
-        )
+        if values is not None:
+            self.sensor[2:] = values.atVector(_S())
+        rows = landmark_rows(self.sensor, off, off_cov, d["range"], d["bearing"], vr, vb)
+        ok = rows[3]
+        k, ids = np.asarray(k)[ok], d["landmark_id"][ok]
+        if values is None:
+            bearing, rng, cov = (a[ok] for a in rows[:3])
+            R2, B = g.Rot2, g.BearingRangeFactor2D
+            factors = [B(x, lj, R2(be), ra, m) for x, lj, be, ra, m in zip(
+                _X(k).tolist(), _L(ids).tolist(), bearing.tolist(), rng.tolist(),
+                _models(cov, self.p.huber_k), strict=True)]  # fmt: skip
+        else:
+            # how the sightings move with S: by finite differences of the same geometry
+            dz = np.empty((len(ok), 2, 2))
+            for col, (i, h) in enumerate(((2, 1e-6), (3, 1e-6))):
+                moved = self.sensor.copy()
+                moved[i] += h
+                b2, r2, *_ = landmark_rows(moved, off, off_cov, d["range"], d["bearing"], vr, vb)
+                dz[:, 0, col] = wrap_angle(b2 - rows[0]) / h
+                dz[:, 1, col] = (r2 - rows[1]) / h
+            lms = {j: values.atPoint2(_L(j)) for j in np.unique(ids).tolist()}
+            L = np.array([lms[j] for j in ids.tolist()]).reshape(-1, 2)
+            factors = _linear_sightings(
+                k, ids, np.asarray(kposes)[k], L, *(a[ok] for a in rows[:3]), dz[ok],
+                self.p.huber_k, values,
+            )  # fmt: skip
         out = []
-        ids = d["landmark_id"][ok]
-        rows = zip(_X(np.asarray(k)[ok]).tolist(), _L(ids).tolist(), ids.tolist(),
-                   bearing[ok].tolist(), rng[ok].tolist(), _models(cov[ok], self.p.huber_k),
-                   strict=True)  # fmt: skip
-        for x, lj, j, be, ra, m in rows:
-            out.append(g.BearingRangeFactor2D(x, lj, g.Rot2(be), ra, m))
+        for f, j in zip(factors, ids.tolist(), strict=True):
+            out.append(f)
             if j not in self.landmarks_added:
                 self.landmarks_added.add(j)
                 sd = self.std_map.get(j, (self.p.landmark_map_std_m,) * 2)
@@ -356,6 +393,48 @@ class _GraphBuilder:
                       "bearing": np.array([float(d["bearing"])])}  # fmt: skip
             return self.sightings([key], off, oc, arrays)
         return self.fixes([key], off, oc, self.fix_arrays([reading]))
+
+
+def _linear_sightings(k, ids, X, L, bearing, rng, cov, dz, huber_k, values) -> list:
+    """Sightings as factors of their keyframe ``X(k)``, landmark ``L(j)`` and the sensor's
+    unknowns ``S``, each linearised at ``values``: GTSAM's bearing-range factor (the
+    landmark at ``L`` (n, 2) seen from the keyframe pose ``X`` (n, 3) in polar form, less
+    the measured ``bearing``, ``rng``, covariance ``cov`` (n, 2, 2)) with one more column,
+    the measurement's change ``dz`` (n, 2, 2) with ``S``; Huber's weight on the whitened
+    residual, as GTSAM's robust model has it. GTSAM's Python has no bearing-range factor
+    through an unknown mount, and one written in Python is called back per factor per
+    iteration; so the solve relinearises these, as Gauss-Newton would, once per round.
+
+    The Jacobians are in GTSAM's local coordinates: a pose moves in its own frame."""
+    g = _gtsam()
+    c, s = np.cos(X[:, 2]), np.sin(X[:, 2])
+    dx, dy = L[:, 0] - X[:, 0], L[:, 1] - X[:, 1]
+    qx, qy = c * dx + s * dy, -s * dx + c * dy  # the landmark in the keyframe's frame
+    q2 = qx * qx + qy * qy
+    q = np.sqrt(q2)
+    e = np.column_stack([wrap_angle(np.arctan2(qy, qx) - bearing), q - rng])
+    n = len(q)
+    dpol = np.empty((n, 2, 2))  # d (bearing, range) / d q
+    dpol[:, 0, 0], dpol[:, 0, 1] = -qy / q2, qx / q2
+    dpol[:, 1, 0], dpol[:, 1, 1] = qx / q, qy / q
+    dq_x = np.zeros((n, 2, 3))  # d q / d (pose's x, y in its frame, heading)
+    dq_x[:, 0, 0] = dq_x[:, 1, 1] = -1.0
+    dq_x[:, 0, 2], dq_x[:, 1, 2] = qy, -qx
+    dq_l = np.empty((n, 2, 2))  # d q / d landmark: R(theta)^T
+    dq_l[:, 0, 0], dq_l[:, 0, 1], dq_l[:, 1, 0], dq_l[:, 1, 1] = c, s, -s, c
+    W = np.linalg.cholesky(np.linalg.inv(cov)).transpose(0, 2, 1)  # W^T W = cov^-1
+    ew = np.einsum("nij,nj->ni", W, e)
+    norm = np.linalg.norm(ew, axis=1)
+    W = W * np.sqrt(np.minimum(1.0, huber_k / np.maximum(norm, 1e-300)))[:, None, None]
+    Ax, Al, As = W @ dpol @ dq_x, W @ dpol @ dq_l, -W @ dz
+    b = -np.einsum("nij,nj->ni", W, e)
+    J, LC, key_s = g.JacobianFactor, g.LinearContainerFactor, _S()
+    unit = g.noiseModel.Unit.Create(2)  # the whitening is in A and b: one model for all
+    return [
+        LC(J(x, ax, lj, al, key_s, as_, bb, unit), values)
+        for x, lj, ax, al, as_, bb in zip(_X(k).tolist(), _L(ids).tolist(), Ax, Al, As, b,
+                                          strict=True)
+    ]  # fmt: skip
 
 
 def _pose(g, row):

@@ -13,7 +13,7 @@ from ..base import COV_COLUMNS, Estimator, method_class, register_method
 from ..ekf import process_noise, unicycle_step
 from ..noise import landmark_variances
 from ..recommended import FIDUCIAL_COLUMNS
-from .graph import _F, _G, _L, _O, _X, GraphParams, _GraphBuilder, _gtsam, _pose, _poses
+from .graph import _F, _G, _L, _O, _S, _X, GraphParams, _GraphBuilder, _gtsam, _pose, _poses
 from .motion import (
     _carry,
     _compose,
@@ -195,6 +195,14 @@ class BatchSmoother(Estimator):
         one = np.ones(len(obs))
         for j in np.unique(sight["landmark_id"]).tolist():
             values.insert(_L(j), np.array(self.front.landmarks[j], dtype=float))
+        # where the log does not state the mount, its yaw and the range offset are a
+        # variable of the graph: the poses' headings and the yaw trade, and solved in turn
+        # they crawl to their joint solution (MRCLAM's ran into the round cap)
+        joint = builder.mount_unknown and len(obs) > 0
+        if joint:
+            for f in builder.sensor_prior():
+                graph.add(f)
+            values.insert(_S(), builder.sensor[2:].copy())
         still = _standstill_runs(rec.still, self.front.params.gyro_timeout_s)
         cal, tol = builder.cal0.copy(), np.array(gp.calibration_tolerance)
         sensor0 = builder.sensor.copy()
@@ -203,8 +211,11 @@ class BatchSmoother(Estimator):
         ssd = np.array([0.0, 0.0, gp.mount_yaw_std_rad if builder.mount_unknown else 0.0,
                         gp.range_offset_std_m])  # fmt: skip
         scale = np.concatenate([builder.cal_prior_std, np.where(ssd > 0, ssd, 1.0)])
+        # the unknowns solved in closed form between the rounds (extrapolated), not in the graph
+        between = np.concatenate([np.ones(3, dtype=bool), np.full(4, not joint)])
         last, last_gain = None, 0.0
         n_k = len(keys)
+        kposes = ekf_pose[keys]
         odometry = sightings = cov = built = reading_sd = None
         floor = np.array([gp.motion_floor_std[0]] * 2 + [gp.motion_floor_std[1]])
         n_fixed = graph.size()  # then the odometry, then the sightings
@@ -218,9 +229,10 @@ class BatchSmoother(Estimator):
                 odometry = builder.odometry(np.arange(n_k - 1), np.arange(1, n_k), rel, cov)
                 _put(graph, n_fixed, odometry)
             state = np.concatenate([builder.sensor, np.log(builder.noise_scale)])
-            if sightings is None or (np.abs(state - built) / reading_sd).max() > 0.01:
+            if joint or sightings is None or (np.abs(state - built) / reading_sd).max() > 0.01:
                 builder.landmarks_added = set()
-                sightings = builder.sightings(k_read[obs], off_obs, oc_obs, sight)
+                at = (values, kposes) if joint else ()
+                sightings = builder.sightings(k_read[obs], off_obs, oc_obs, sight, *at)
                 _put(graph, n_fixed + n_k - 1, sightings)
                 graph.resize(n_fixed + n_k - 1 + len(sightings))
                 built = state
@@ -247,9 +259,13 @@ class BatchSmoother(Estimator):
                 used = stated.copy()
                 used[:, 3:] *= lp.fix_var_factor * builder.noise_scale
                 poses = _compose(kposes[k_read[obs]], off_obs)
-                m, self.sensor_cov = sensor_update(
-                    poses, lms, used, sensor0, ssd, builder.sensor, gp.huber_k
-                )
+                if joint:
+                    m = builder.sensor.copy()
+                    m[2:] = values.atVector(_S())
+                else:
+                    m, self.sensor_cov = sensor_update(
+                        poses, lms, used, sensor0, ssd, builder.sensor, gp.huber_k
+                    )
                 if len(obs) >= gp.landmark_noise_from_residuals > 0:
                     builder.noise_scale = noise_scales(poses, lms, stated, m)
                 new = np.concatenate([new, m])
@@ -259,9 +275,9 @@ class BatchSmoother(Estimator):
             if last is not None:
                 # the poses absorb part of each change, so the rounds converge linearly;
                 # Aitken's extrapolation along the step, at the rate the last two show
-                u, v = step / scale, last / scale
+                u, v = (step / scale)[between], (last / scale)[between]
                 rate = float(np.clip(u @ v / max(v @ v, 1e-300), 0.0, 0.9))
-                new = new + rate / (1.0 - rate) * step
+                new = new + between * rate / (1.0 - rate) * step
                 last = None
             else:
                 last = step
@@ -281,6 +297,9 @@ class BatchSmoother(Estimator):
         self.solve_s = time.perf_counter() - tic
         tic = time.perf_counter()
         marg = g.Marginals(graph, values)
+        if joint:
+            self.sensor_cov = np.zeros((4, 4))
+            self.sensor_cov[2:, 2:] = marg.marginalCovariance(_S())
         kcov = np.array([marg.marginalCovariance(_X(k)) for k in range(len(keys))])
         pose, P = _carry(motion, keys, kposes, kcov, t_pose, t_out)
         self.marginals_s = time.perf_counter() - tic
