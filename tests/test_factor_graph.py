@@ -228,6 +228,62 @@ def test_smoother_meets_the_target_on_simulated_experiment_2(exp2):
     assert exp2["error_pct_of_distance"]["final"] <= 0.3
 
 
+def test_isam2_is_consistent_on_simulated_experiment_2():
+    from indoorloc.experiments.fusion_thesis import simulated_run
+
+    log = simulated_run("exp2", seed=1)
+    inc = evaluate(log.ground_truth, localize(log, "isam2"))
+    # Northstar's frame chain grown as the robot drives: fixes taken as independent gave
+    # a NEES of 127 here; measured 4.5 (the batch graph 5.3), ATE 0.076 m (0.120 m)
+    assert 1.5 <= inc["nees_mean"] <= 6.0
+    assert inc["ate_rmse_m"] < 0.1
+
+
+def test_isam2_frame_chain_is_the_batch_chain():
+    """The frame chain's factors as iSAM2 receives them, a variable at a time (each end
+    term dropped when the next variable comes), sum to the batch's chain: the same
+    information matrix over the chain's variables, the offsets and the gradient."""
+    import gtsam
+
+    from indoorloc.fusion.factor_graph import ISAM2Smoother
+    from indoorloc.fusion.factor_graph.graph import _F
+
+    log = cf.matched_log(np.random.default_rng(1), replace(MATCHED, duration_s=5.0))
+    f = make("isam2", log)
+    localize(log, f)  # a smoother with its builder, its chain empty again below
+    f._chain = {"n": 0, "end": None}
+    rng = np.random.default_rng(7)
+    n = 6
+    travel = np.cumsum(rng.uniform(0.13, 0.4, n))
+    xy = rng.uniform(-2.0, 2.0, (n, 2))
+    readings = [(0.0, "beacon", {"x": a, "y": b, "theta": 0.3, "var_x": 1e-4 * (j + 1),
+                 "var_y": 2e-4, "var_theta": 1e-3}, (a, b, 0.3), 1e-4)
+                for j, (a, b) in enumerate(xy.tolist())]  # fmt: skip
+    kept, values, end = [], gtsam.Values(), None
+    for j, rd in enumerate(readings):
+        graph = gtsam.NonlinearFactorGraph()
+        (node, _), new_end = ISAM2Smoother._frame_node(f, rd, travel[j], graph, values)
+        assert node == j
+        if end is not None:
+            kept.pop(end)  # iSAM2 removes the last variable's end term
+        end = len(kept) + new_end
+        kept.extend(graph.at(i) for i in range(graph.size()))
+    fx = f.builder.fix_arrays(readings)
+    slow = (1.0 - f.graph_params.beacon_errors.white_frac) * fx["v"]
+    batch = f.builder.frame_factors(xy, np.diff(travel), slow)
+
+    def information(factors):
+        g = gtsam.NonlinearFactorGraph()
+        for x in factors:
+            g.add(x)
+        A, _ = g.linearize(values).jacobian()
+        return A.T @ A
+
+    H_online, H_batch = information(kept), information(batch)
+    assert np.abs(H_online - H_batch).max() < 1e-9 * np.abs(H_batch).max()
+    assert f._chain["n"] == n and values.exists(_F(n - 1))
+
+
 def test_beacon_factor_weighs_the_fix_in_the_room_frame():
     """A fix of a sensor mounted off the axle, as GTSAM's pose prior on the robot: for a
     small error of the robot's pose, the factor's cost is the fix's room-frame

@@ -60,8 +60,9 @@ of GTSAM's own factor (a test checks them to 1e-12).
 ``smoother`` solves the graph in batch from the EKF's estimate and reports each pose
 with its marginal covariance, so its NEES means what a filter's does. ``isam2`` adds
 the factors as the robot drives and updates the estimate with iSAM2 (Kaess et al.
-2012): an online method, its estimate at t from the past only (its beacon fixes are
-independent priors: the frame's chain is the batch graph's only, so far).
+2012): an online method, its estimate at t from the past only. Northstar's frame chain
+grows with it a variable at a time, its factors summing to the batch graph's chain
+(the chain's end term replaced when the next variable comes).
 
 GTSAM is imported only in this package, and only when a graph is built.
 """

@@ -346,42 +346,72 @@ class _GraphBuilder:
         each is a linear factor in GTSAM's linear container: priors on ``s_j`` and on its
         change over each link.
         """
-        g, be, geo = _gtsam(), self.p.beacon_errors, self.p.beacon_geometry
+        g, be = _gtsam(), self.p.beacon_errors
         prior, link = frame_chain(d, slow, np.zeros(3), be.corr_length_m)
-        V = g.noiseModel.Diagonal.Variances
-        off = np.array([be.offset_xy_std_m**2] * 2 + [be.theta_offset_std_rad**2])
-        out = [g.PriorFactorVector(_O(), np.zeros(3), V(off))]
+        out = self.frame_constants()
         n = len(centre)
-        B = np.zeros((n, 3, 2))
-        if geo is not None:
-            _, spacing = geo.geometry(self.meta)
-            out.append(g.PriorFactorVector(_G(), np.zeros(2), V(np.square(geo.priors(self.meta)))))
-            px, py = centre[:, 0], centre[:, 1]
-            B[:, 0, 0], B[:, 0, 1] = px, -py * py - 0.25 * spacing**2
-            B[:, 1, 0], B[:, 1, 1], B[:, 2, 1] = py, px * py, py
-        eye = np.eye(3)
+        B = self._frame_gradient(centre)
         # one linearisation point for them all: each factor keeps its own variables'
         lin = g.Values()
         for key, c in zip(_F(np.arange(n)).tolist(), centre.tolist(), strict=True):
             lin.insert(key, g.Pose2(c[0], c[1], 0.0))
         lin.insert(_O(), np.zeros(3))
-        if geo is not None:
+        if self.p.beacon_geometry is not None:
             lin.insert(_G(), np.zeros(2))
-        J, L, zero = g.JacobianFactor, g.LinearContainerFactor, np.zeros(3)
-        f = _F(np.arange(n)).tolist()
         for j in range(n):
-            args = [f[j], eye, _O(), eye] + ([_G(), B[j]] if geo is not None else [])
-            out.append(L(J(*args, zero, V(prior[j])), lin))
-        dB = np.diff(B, axis=0)
+            out.append(self.frame_prior(j, B[j], prior[j], lin))
         for j in range(n - 1):
-            args = [f[j], -eye, f[j + 1], eye] + ([_G(), dB[j]] if geo is not None else [])
-            out.append(L(J(*args, zero, V(link[j])), lin))
+            out.append(self.frame_link(j, B[j + 1] - B[j], link[j], lin))
         return out
 
-    def reading(self, key: int, offset, reading, offset_cov=None) -> list:
+    def frame_constants(self) -> list:
+        """Priors of the frame's constant offsets ``O`` and (with
+        :attr:`GraphParams.beacon_geometry`) its scale and heading gradient ``G``."""
+        g, be, geo = _gtsam(), self.p.beacon_errors, self.p.beacon_geometry
+        V = g.noiseModel.Diagonal.Variances
+        off = np.array([be.offset_xy_std_m**2] * 2 + [be.theta_offset_std_rad**2])
+        out = [g.PriorFactorVector(_O(), np.zeros(3), V(off))]
+        if geo is not None:
+            out.append(g.PriorFactorVector(_G(), np.zeros(2), V(np.square(geo.priors(self.meta)))))
+        return out
+
+    def _frame_gradient(self, centre) -> np.ndarray:
+        """``B_j`` (n, 3, 2) of :meth:`frame_factors` at the centres (n, 2); zeros without
+        the geometry."""
+        B = np.zeros((len(centre), 3, 2))
+        geo = self.p.beacon_geometry
+        if geo is not None:
+            _, spacing = geo.geometry(self.meta)
+            px, py = centre[:, 0], centre[:, 1]
+            B[:, 0, 0], B[:, 0, 1] = px, -py * py - 0.25 * spacing**2
+            B[:, 1, 0], B[:, 1, 1], B[:, 2, 1] = py, px * py, py
+        return B
+
+    def frame_prior(self, j: int, B, var, lin):
+        """The prior (variances ``var`` (3,)) on the slow error ``s_j`` of chain variable
+        j, ``-E_j - o - B_j (s, g)``: a linear factor at ``lin``."""
+        g = _gtsam()
+        eye = np.eye(3)
+        geo = [_G(), B] if self.p.beacon_geometry is not None else []
+        J = g.JacobianFactor(_F(j), eye, _O(), eye, *geo, np.zeros(3),
+                             g.noiseModel.Diagonal.Variances(var))  # fmt: skip
+        return g.LinearContainerFactor(J, lin)
+
+    def frame_link(self, j: int, dB, var, lin):
+        """The change of the slow error from chain variable j to j + 1 (variances ``var``;
+        ``dB`` = ``B_{j+1} - B_j``): a linear factor at ``lin``."""
+        g = _gtsam()
+        eye = np.eye(3)
+        geo = [_G(), dB] if self.p.beacon_geometry is not None else []
+        J = g.JacobianFactor(_F(j), -eye, _F(j + 1), eye, *geo, np.zeros(3),
+                             g.noiseModel.Diagonal.Variances(var))  # fmt: skip
+        return g.LinearContainerFactor(J, lin)
+
+    def reading(self, key: int, offset, reading, offset_cov=None, chain=None) -> list:
         """Factors of one reading seen from pose ``key`` through ``offset`` (the dead-
         reckoned motion from the keyframe to the reading, as a Pose2), with the
-        offset's covariance (zero if None); a beacon fix as a pose prior of its own."""
+        offset's covariance (zero if None); a beacon fix as a pose prior of its own, or,
+        with ``chain`` = (frame variable, its centre (2,)), as :meth:`fixes` has it."""
         off = np.array([[offset.x(), offset.y(), offset.theta()]])
         oc = np.zeros((1, 3, 3)) if offset_cov is None else np.asarray(offset_cov)[None]
         d = reading[2]
@@ -392,7 +422,8 @@ class _GraphBuilder:
             arrays = {"landmark_id": np.array([j]), "range": np.array([float(d["range"])]),
                       "bearing": np.array([float(d["bearing"])])}  # fmt: skip
             return self.sightings([key], off, oc, arrays)
-        return self.fixes([key], off, oc, self.fix_arrays([reading]))
+        ch = None if chain is None else (np.array([chain[0]]), np.reshape(chain[1], (1, 2)))
+        return self.fixes([key], off, oc, self.fix_arrays([reading]), ch)
 
 
 def _linear_sightings(k, ids, X, L, bearing, rng, cov, dz, huber_k, values) -> list:

@@ -24,7 +24,7 @@ from .motion import (
     calibration_update,
     keyframes,
 )
-from .readings import _landmark_std, _target, noise_scales, sensor_update
+from .readings import _landmark_std, _target, frame_chain, noise_scales, sensor_update
 
 _LINEAR_SOLVER = "SEQUENTIAL_CHOLESKY"
 """GTSAM's linear solver of each iteration: eliminating into a Bayes net, not a Bayes tree.
@@ -380,7 +380,8 @@ class ISAM2Smoother(BatchSmoother):
     affected part of the solution. The pose reported between readings is the latest
     keyframe's estimate carried by the dead-reckoned motion since. Online, the motion's
     calibration is the filter's as it goes (its bias estimate, unit scales): the
-    alternation of the batch needs the whole log.
+    alternation of the batch needs the whole log. Northstar's fixes hang on the frame's
+    chain as in the batch, the chain grown a variable at a time (:meth:`_frame_node`).
     """
 
     def result(self, frame: pd.DataFrame) -> pd.DataFrame:
@@ -410,6 +411,58 @@ class ISAM2Smoother(BatchSmoother):
         self._now = None
         self.updates = 0
         self.factors = graph.size()
+        self._travel_key = 0.0  # m travelled to the last keyframe
+        self._chain: dict = {"n": 0, "end": None}
+        """The frame chain so far: its number of variables, the last one's travel, centre,
+        slow variance and gradient, and the iSAM2 index of the last one's end term."""
+
+    def _frame_node(self, rd, travel: float, graph, values):
+        """The frame variable of Northstar fix ``rd`` taken at ``travel`` (m): the last
+        one, or a new one after :attr:`GraphParams.frame_node_travel_m` (the batch's rule,
+        :meth:`BatchSmoother._frame_chain`), its factors into ``graph`` and its start into
+        ``values``. None for a beacon whose fixes err independently (or by marker).
+
+        The factors are the batch's (:meth:`_GraphBuilder.frame_factors`) for the chain
+        so far: a link and half a prior on each end per link, and half a prior at each end
+        of the chain (the Gauss-Markov density, exactly); the last variable's end term goes
+        when the next variable comes (returned as ``(variable, centre), end``, ``end`` the
+        factor's position in ``graph``, or None)."""
+        gp, b, ch = self.graph_params, self.builder, self._chain
+        if gp.beacon_errors is None or any(c in rd[2] for c in FIDUCIAL_COLUMNS):
+            return None, None
+        if ch["n"] and travel - ch["travel"] < gp.frame_node_travel_m:
+            return (ch["n"] - 1, ch["centre"]), None
+        g, j = _gtsam(), ch["n"]
+        fx = b.fix_arrays([rd])
+        centre = fx["z"][0, :2]
+        slow = (1.0 - gp.beacon_errors.white_frac) * fx["v"][0]
+        B = b._frame_gradient(centre[None])[0]
+        values.insert(_F(j), g.Pose2(centre[0], centre[1], 0.0))
+        # the batch's linearisation point: each variable at its start
+        lin = g.Values()
+        lin.insert(_F(j), g.Pose2(centre[0], centre[1], 0.0))
+        constants = [(_O(), np.zeros(3))] + [(_G(), np.zeros(2))] * (gp.beacon_geometry is not None)
+        for key, v0 in constants:
+            lin.insert(key, v0)
+        if j == 0:
+            for f in b.frame_constants():
+                graph.add(f)
+            for key, v0 in constants:
+                values.insert(key, v0)
+            graph.add(b.frame_prior(0, B, 2.0 * slow, lin))  # the chain's start
+        else:
+            lin.insert(_F(j - 1), g.Pose2(ch["centre"][0], ch["centre"][1], 0.0))
+            d = np.array([travel - ch["travel"]])
+            both = np.vstack([ch["slow"], slow])
+            prior, link = frame_chain(d, both, np.zeros(3), gp.beacon_errors.corr_length_m)
+            half = 1.0 / (1.0 / prior - 0.5 / both)  # the link's share of each prior
+            graph.add(b.frame_link(j - 1, B - ch["B"], link[0], lin))
+            graph.add(b.frame_prior(j - 1, ch["B"], half[0], lin))
+            graph.add(b.frame_prior(j, B, half[1], lin))
+        end = graph.size()
+        graph.add(b.frame_prior(j, B, 2.0 * slow, lin))  # the chain's end, for now
+        ch.update(n=j + 1, travel=travel, centre=centre, slow=slow, B=B)
+        return (j, centre), end
 
     def _since_key(self):
         """The steps since the last keyframe and their motion model at the current C."""
@@ -436,6 +489,7 @@ class ISAM2Smoother(BatchSmoother):
             values.insert(_X(self._key + 1), _pose(g, self.front.pose))
             self._key += 1
             self._key_step += n
+            self._travel_key += travel
             self._seen = set()
             n = 0
             s, motion = self._since_key()
@@ -445,16 +499,24 @@ class ISAM2Smoother(BatchSmoother):
         off = _pose(g, motion.relative(0, i)[0]) if n else g.Pose2()
         off_cov = motion.covariance(0, i)[0] if n else None
         target = (rd[1], _target(rd))
+        end = None
         if not (gp.one_reading_per_keyframe and target in self._seen):
             self._seen.add(target)
-            for f in self.builder.reading(self._key, off, rd, off_cov):
+            chain = None
+            if rd[1] == "beacon":
+                at = self._travel_key + float(np.abs(s["dP"][:i]).sum())
+                chain, end = self._frame_node(rd, at, graph, values)
+            for f in self.builder.reading(self._key, off, rd, off_cov, chain):
                 graph.add(f)
         for j in self.builder.landmarks_added:
             if not self.isam.valueExists(_L(j)) and not values.exists(_L(j)):
                 values.insert(_L(j), np.array(self.front.landmarks[j], dtype=float))
         if graph.size() == 0:
             return  # a reading thinned out at this keyframe: nothing new to solve
-        self.isam.update(graph, values)
+        old_end = [] if end is None or self._chain["end"] is None else [self._chain["end"]]
+        out = self.isam.update(graph, values, old_end)
+        if end is not None:
+            self._chain["end"] = int(out.getNewFactorsIndices()[end])
         self.updates += 1
         self.factors += graph.size()
         est = self.isam.calculateEstimatePose2(_X(self._key))
