@@ -125,8 +125,9 @@ class GraphParams:
     calibration_rounds: int = 15
     """Rounds at most. A round is one Gauss-Newton iteration of the graph at the current
     calibration (Levenberg-Marquardt's where that raises the error), then the
-    calibration ``C`` and the landmark sensor's given the poses: the two converge
-    together, each round costing one linear solve."""
+    calibration ``C`` and (where the log states the mount) the landmark sensor's range
+    offset given the poses: the two converge together, each round costing one linear
+    solve. An unstated mount's yaw and offset are variables of the graph (``S``)."""
     calibration_tolerance: tuple[float, float] = (math.radians(0.001), 1e-4)
     """Stop the rounds once the bias (rad/s) and both scales change by less than this."""
     front_end: str = "ekf"
