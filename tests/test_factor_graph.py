@@ -139,6 +139,54 @@ def test_smoother_finds_the_gyros_scale():
         assert abs(f.calibration_estimate[2] - truth) < 0.005
 
 
+def test_mount_yaw_is_solved_with_the_poses():
+    """A camera turned by 2 deg on a log that does not state its mount: the yaw is a
+    variable of the graph, found within 3 of its marginal std (measured 1.995 deg, std
+    0.39 deg), in a few rounds, not at the cap (poses and yaw solved in turn crawl)."""
+    log = cf.matched_log(np.random.default_rng(5), MATCHED)
+    obs = log.streams["landmark_obs"].copy()
+    obs["bearing"] -= math.radians(2.0)
+    meta = {**log.meta, "source": {**log.meta.get("source", {}), "landmark_mount_stated": False}}
+    biased = Log(meta, {**log.streams, "landmark_obs": obs})
+    f = make("smoother", biased, params=INDEPENDENT)
+    localize(biased, f)
+    sd = math.sqrt(f.sensor_cov[2, 2])
+    assert 0.0 < sd < math.radians(0.5)
+    assert abs(f.sensor_estimate[2] - math.radians(2.0)) < 3.0 * sd
+    assert f.rounds <= 6 < INDEPENDENT.calibration_rounds
+
+
+def test_linearised_sighting_is_gtsams_bearing_range_factor():
+    """The sightings linearised with the mount's unknowns (:func:`_linear_sightings`) are
+    GTSAM's own bearing-range factor linearised, plus the unknowns' columns."""
+    import gtsam
+
+    from indoorloc.fusion.factor_graph.graph import _L, _S, _X, _linear_sightings, _models
+
+    rng = np.random.default_rng(1)
+    n = 6
+    X = np.column_stack([rng.normal(size=(n, 2)), rng.uniform(-3.0, 3.0, n)])
+    L = 3.0 * rng.normal(size=(n, 2))
+    bearing, rng_m = rng.uniform(-1.0, 1.0, n), rng.uniform(1.0, 4.0, n)
+    cov = np.tile([[2e-3, 1e-4], [1e-4, 1e-2]], (n, 1, 1))
+    dz = rng.normal(size=(n, 2, 2))
+    v = gtsam.Values()
+    for i in range(n):
+        v.insert(_X(i), gtsam.Pose2(*X[i]))
+        v.insert(_L(i), L[i])
+    v.insert(_S(), np.zeros(2))
+    k = np.arange(n)
+    lin = _linear_sightings(k, k, X, L, bearing, rng_m, cov, dz, 1e9, v)
+    for i, (f, m) in enumerate(zip(lin, _models(cov), strict=True)):
+        own = gtsam.BearingRangeFactor2D(_X(i), _L(i), gtsam.Rot2(bearing[i]), rng_m[i], m)
+        A, b = own.linearize(v).jacobian()
+        A2, b2 = f.linearize(v).jacobian()
+        assert np.abs(A2[:, :5] - A).max() < 1e-12 and np.abs(b2 - b).max() < 1e-12
+        # the unknowns' columns: the whitened measurement's change, with the sign of h - z
+        W = np.linalg.cholesky(np.linalg.inv(cov[i])).T
+        assert np.abs(A2[:, 5:] + W @ dz[i]).max() < 1e-12
+
+
 def test_landmark_noise_from_residuals_finds_the_stated_noise_on_matched_data():
     """Sightings drawn with the noise the log states: the residuals give it back (the
     variance multipliers near 1), and a log that overstates it by a factor of 4 in
@@ -247,6 +295,62 @@ def test_final_std_pct_is_the_last_std_over_the_distance():
         est[c] = v
     # 5 cm over the 99.9 m travelled
     assert abs(final_std_pct(log, est) - 100 * 0.05 / 99.9) < 1e-9
+
+
+def test_isam2_is_consistent_on_simulated_experiment_2():
+    from indoorloc.experiments.fusion_thesis import simulated_run
+
+    log = simulated_run("exp2", seed=1)
+    inc = evaluate(log.ground_truth, localize(log, "isam2"))
+    # Northstar's frame chain grown as the robot drives: fixes taken as independent gave
+    # a NEES of 127 here; measured 4.5 (the batch graph 5.3), ATE 0.076 m (0.120 m)
+    assert 1.5 <= inc["nees_mean"] <= 6.0
+    assert inc["ate_rmse_m"] < 0.1
+
+
+def test_isam2_frame_chain_is_the_batch_chain():
+    """The frame chain's factors as iSAM2 receives them, a variable at a time (each end
+    term dropped when the next variable comes), sum to the batch's chain: the same
+    information matrix over the chain's variables, the offsets and the gradient."""
+    import gtsam
+
+    from indoorloc.fusion.factor_graph import ISAM2Smoother
+    from indoorloc.fusion.factor_graph.graph import _F
+
+    log = cf.matched_log(np.random.default_rng(1), replace(MATCHED, duration_s=5.0))
+    f = make("isam2", log)
+    localize(log, f)  # a smoother with its builder, its chain empty again below
+    f._chain = {"n": 0, "end": None}
+    rng = np.random.default_rng(7)
+    n = 6
+    travel = np.cumsum(rng.uniform(0.13, 0.4, n))
+    xy = rng.uniform(-2.0, 2.0, (n, 2))
+    readings = [(0.0, "beacon", {"x": a, "y": b, "theta": 0.3, "var_x": 1e-4 * (j + 1),
+                 "var_y": 2e-4, "var_theta": 1e-3}, (a, b, 0.3), 1e-4)
+                for j, (a, b) in enumerate(xy.tolist())]  # fmt: skip
+    kept, values, end = [], gtsam.Values(), None
+    for j, rd in enumerate(readings):
+        graph = gtsam.NonlinearFactorGraph()
+        (node, _), new_end = ISAM2Smoother._frame_node(f, rd, travel[j], graph, values)
+        assert node == j
+        if end is not None:
+            kept.pop(end)  # iSAM2 removes the last variable's end term
+        end = len(kept) + new_end
+        kept.extend(graph.at(i) for i in range(graph.size()))
+    fx = f.builder.fix_arrays(readings)
+    slow = (1.0 - f.graph_params.beacon_errors.white_frac) * fx["v"]
+    batch = f.builder.frame_factors(xy, np.diff(travel), slow)
+
+    def information(factors):
+        g = gtsam.NonlinearFactorGraph()
+        for x in factors:
+            g.add(x)
+        A, _ = g.linearize(values).jacobian()
+        return A.T @ A
+
+    H_online, H_batch = information(kept), information(batch)
+    assert np.abs(H_online - H_batch).max() < 1e-9 * np.abs(H_batch).max()
+    assert f._chain["n"] == n and values.exists(_F(n - 1))
 
 
 def test_beacon_factor_weighs_the_fix_in_the_room_frame():

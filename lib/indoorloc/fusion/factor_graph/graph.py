@@ -8,6 +8,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ...geometry import wrap_angle
 from ...logs.sensors import sensor_mount
 from ..base import Estimator
 from ..ekf import (
@@ -63,6 +64,10 @@ def _G():
 
 def _O():
     return _key("o", 0)
+
+
+def _S():
+    return _key("s", 0)
 
 
 @dataclass(frozen=True)
@@ -133,8 +138,9 @@ class GraphParams:
     calibration_rounds: int = 15
     """Rounds at most. A round is one Gauss-Newton iteration of the graph at the current
     calibration (Levenberg-Marquardt's where that raises the error), then the
-    calibration ``C`` and the landmark sensor's given the poses: the two converge
-    together, each round costing one linear solve."""
+    calibration ``C`` and (where the log states the mount) the landmark sensor's range
+    offset given the poses: the two converge together, each round costing one linear
+    solve. An unstated mount's yaw and offset are variables of the graph (``S``)."""
     calibration_tolerance: tuple[float, float] = (math.radians(0.001), 1e-4)
     """Stop the rounds once the bias (rad/s) and both scales change by less than this."""
     front_end: str = "ekf"
@@ -168,9 +174,18 @@ def _gaussian(cov):
     return _gtsam().noiseModel.Gaussian.Covariance(np.asarray(cov, dtype=float))
 
 
-def _robust(cov, k: float):
+def _models(cov, huber_k: float | None = None) -> list:
+    """GTSAM noise models of the covariances ``cov`` (n, d, d), built in bulk: their
+    square-root information matrices ``R`` (upper, ``R^T R = cov^-1``) in one NumPy call,
+    each handed to GTSAM as it is (its ``Covariance`` factors every matrix again, at three
+    times the cost per model); with ``huber_k``, each inside one shared Huber kernel."""
     g = _gtsam()
-    return g.noiseModel.Robust.Create(g.noiseModel.mEstimator.Huber.Create(k), _gaussian(cov))
+    R = np.linalg.cholesky(np.linalg.inv(np.asarray(cov, dtype=float))).transpose(0, 2, 1)
+    S = g.noiseModel.Gaussian.SqrtInformation
+    if huber_k is None:
+        return [S(r, False) for r in R]
+    rob, robust = g.noiseModel.mEstimator.Huber.Create(huber_k), g.noiseModel.Robust.Create
+    return [robust(rob, S(r, False)) for r in R]
 
 
 class _GraphBuilder:
@@ -216,31 +231,62 @@ class _GraphBuilder:
         g = _gtsam()
         fl = np.square([*self.p.motion_floor_std[:1]] * 2 + [self.p.motion_floor_std[1]])
         cov = cov + np.diag(fl)
-        B, P, G = g.BetweenFactorPose2, g.Pose2, g.noiseModel.Gaussian.Covariance
+        B, P = g.BetweenFactorPose2, g.Pose2
         return [
-            B(a, b, P(*r), G(c))
-            for a, b, r, c in zip(_X(np.asarray(ki)).tolist(), _X(np.asarray(kj)).tolist(),
-                                  rel.tolist(), cov, strict=True)
+            B(a, b, P(*r), m)
+            for a, b, r, m in zip(_X(np.asarray(ki)).tolist(), _X(np.asarray(kj)).tolist(),
+                                  rel.tolist(), _models(cov), strict=True)
         ]  # fmt: skip
 
-    def sightings(self, k, off, off_cov, d) -> list:
-        """Bearing-range factors of sightings (``d``: arrays ``landmark_id``, ``range``,
-        ``bearing``) from keyframes ``k`` (:func:`landmark_rows`), and a prior on each
-        landmark the first time it is seen."""
+    def sensor_prior(self) -> list:
+        """The prior of the landmark sensor's unknowns solved with the poses where the log
+        does not state its mount, the variable ``S`` = (mount yaw rad, range offset m): the
+        yaw the log assumes (:attr:`GraphParams.mount_yaw_std_rad`) and no offset
+        (:attr:`GraphParams.range_offset_std_m`)."""
+        g, p = _gtsam(), self.p
+        mean = np.array([self.landmark["mount"][2], 0.0])
+        sd = np.array([p.mount_yaw_std_rad, p.range_offset_std_m])
+        return [g.PriorFactorVector(_S(), mean, g.noiseModel.Diagonal.Sigmas(sd))]
+
+    def sightings(self, k, off, off_cov, d, values=None, kposes=None) -> list:
+        """Factors of sightings (``d``: arrays ``landmark_id``, ``range``, ``bearing``) from
+        keyframes ``k`` (:func:`landmark_rows`), and a prior on each landmark the first
+        time it is seen: GTSAM's bearing-range factors through the sensor's mount as it
+        stands, or, with ``values`` (which hold ``S``, :meth:`sensor_prior`) and the
+        keyframe poses ``kposes`` (n_k, 3) in them, factors of the keyframe, the landmark
+        and ``S``, linearised at ``values`` (:func:`_linear_sightings`)."""
         g, lm = _gtsam(), self.landmark
         vr, vb = landmark_variances(lm["params"], d["range"], lm["params"].fix_var_factor)
         vr, vb = vr * self.noise_scale[0], vb * self.noise_scale[1]
-        bearing, rng, cov, ok = landmark_rows(
-            self.sensor, off, off_cov, d["range"], d["bearing"], vr, vb
-        )
-        rob = g.noiseModel.mEstimator.Huber.Create(self.p.huber_k)
-        R, G = g.noiseModel.Robust.Create, g.noiseModel.Gaussian.Covariance
+        if values is not None:
+            self.sensor[2:] = values.atVector(_S())
+        rows = landmark_rows(self.sensor, off, off_cov, d["range"], d["bearing"], vr, vb)
+        ok = rows[3]
+        k, ids = np.asarray(k)[ok], d["landmark_id"][ok]
+        if values is None:
+            bearing, rng, cov = (a[ok] for a in rows[:3])
+            R2, B = g.Rot2, g.BearingRangeFactor2D
+            factors = [B(x, lj, R2(be), ra, m) for x, lj, be, ra, m in zip(
+                _X(k).tolist(), _L(ids).tolist(), bearing.tolist(), rng.tolist(),
+                _models(cov, self.p.huber_k), strict=True)]  # fmt: skip
+        else:
+            # how the sightings move with S: by finite differences of the same geometry
+            dz = np.empty((len(ok), 2, 2))
+            for col, (i, h) in enumerate(((2, 1e-6), (3, 1e-6))):
+                moved = self.sensor.copy()
+                moved[i] += h
+                b2, r2, *_ = landmark_rows(moved, off, off_cov, d["range"], d["bearing"], vr, vb)
+                dz[:, 0, col] = wrap_angle(b2 - rows[0]) / h
+                dz[:, 1, col] = (r2 - rows[1]) / h
+            lms = {j: values.atPoint2(_L(j)) for j in np.unique(ids).tolist()}
+            L = np.array([lms[j] for j in ids.tolist()]).reshape(-1, 2)
+            factors = _linear_sightings(
+                k, ids, np.asarray(kposes)[k], L, *(a[ok] for a in rows[:3]), dz[ok],
+                self.p.huber_k, values,
+            )  # fmt: skip
         out = []
-        ids = d["landmark_id"][ok]
-        rows = zip(_X(np.asarray(k)[ok]).tolist(), _L(ids).tolist(), ids.tolist(),
-                   bearing[ok].tolist(), rng[ok].tolist(), cov[ok], strict=True)  # fmt: skip
-        for x, lj, j, be, ra, c in rows:
-            out.append(g.BearingRangeFactor2D(x, lj, g.Rot2(be), ra, R(rob, G(c))))
+        for f, j in zip(factors, ids.tolist(), strict=True):
+            out.append(f)
             if j not in self.landmarks_added:
                 self.landmarks_added.add(j)
                 sd = self.std_map.get(j, (self.p.landmark_map_std_m,) * 2)
@@ -282,25 +328,26 @@ class _GraphBuilder:
         z, v, pred_th, free = fx["z"], fx["v"], fx["pred_th"], fx["free"]
         be = self.p.beacon_errors
         white = be.white_frac if (chain is not None and be is not None) else 1.0
-        rob = g.noiseModel.mEstimator.Huber.Create(self.p.huber_k)
-        R, G, P = g.noiseModel.Robust.Create, g.noiseModel.Gaussian.Covariance, g.Pose2
+        hk, P = self.p.huber_k, g.Pose2
         out = []
         k = np.asarray(k)
         if free.any():  # heading free: the fix's whole variance, on its own
             t, cov = position_fix_rows(M, off[free], off_cov[free], z[free], v[free], pred_th[free])
-            for x, tt, zz, c in zip(_X(k[free]).tolist(), t, z[free, :2], cov, strict=True):
-                out.append(g.KnownLandmarkFactorPose2(x, zz, tt, R(rob, G(c))))
+            rows = zip(_X(k[free]).tolist(), t, z[free, :2], _models(cov, hk), strict=True)
+            for x, tt, zz, m in rows:
+                out.append(g.KnownLandmarkFactorPose2(x, zz, tt, m))
         hd = ~free  # heading resolved
         Xz, cov = beacon_rows(M, off[hd], off_cov[hd], z[hd], white * v[hd])
         if chain is None:
-            for x, xz, c in zip(_X(k[hd]).tolist(), Xz.tolist(), cov, strict=True):
-                out.append(g.PriorFactorPose2(x, P(*xz), R(rob, G(c))))
+            for x, xz, m in zip(_X(k[hd]).tolist(), Xz.tolist(), _models(cov, hk), strict=True):
+                out.append(g.PriorFactorPose2(x, P(*xz), m))
             return out
         node, centre = chain[0][hd], chain[1][hd]
         Xz[:, :2] -= centre  # the pose seen from the frame variable, T(c) E
-        rows = zip(_F(node).tolist(), _X(k[hd]).tolist(), Xz.tolist(), cov, strict=True)
-        for f, x, xz, c in rows:
-            out.append(g.BetweenFactorPose2(f, x, P(*xz), R(rob, G(c))))
+        rows = zip(_F(node).tolist(), _X(k[hd]).tolist(), Xz.tolist(), _models(cov, hk),
+                   strict=True)  # fmt: skip
+        for f, x, xz, m in rows:
+            out.append(g.BetweenFactorPose2(f, x, P(*xz), m))
         return out
 
     def frame_factors(self, centre, d, slow) -> list:
@@ -321,42 +368,72 @@ class _GraphBuilder:
         each is a linear factor in GTSAM's linear container: priors on ``s_j`` and on its
         change over each link.
         """
-        g, be, geo = _gtsam(), self.p.beacon_errors, self.p.beacon_geometry
+        g, be = _gtsam(), self.p.beacon_errors
         prior, link = frame_chain(d, slow, np.zeros(3), be.corr_length_m)
-        V = g.noiseModel.Diagonal.Variances
-        off = np.array([be.offset_xy_std_m**2] * 2 + [be.theta_offset_std_rad**2])
-        out = [g.PriorFactorVector(_O(), np.zeros(3), V(off))]
+        out = self.frame_constants()
         n = len(centre)
-        B = np.zeros((n, 3, 2))
-        if geo is not None:
-            _, spacing = geo.geometry(self.meta)
-            out.append(g.PriorFactorVector(_G(), np.zeros(2), V(np.square(geo.priors(self.meta)))))
-            px, py = centre[:, 0], centre[:, 1]
-            B[:, 0, 0], B[:, 0, 1] = px, -py * py - 0.25 * spacing**2
-            B[:, 1, 0], B[:, 1, 1], B[:, 2, 1] = py, px * py, py
-        eye = np.eye(3)
+        B = self._frame_gradient(centre)
         # one linearisation point for them all: each factor keeps its own variables'
         lin = g.Values()
         for key, c in zip(_F(np.arange(n)).tolist(), centre.tolist(), strict=True):
             lin.insert(key, g.Pose2(c[0], c[1], 0.0))
         lin.insert(_O(), np.zeros(3))
-        if geo is not None:
+        if self.p.beacon_geometry is not None:
             lin.insert(_G(), np.zeros(2))
-        J, L, zero = g.JacobianFactor, g.LinearContainerFactor, np.zeros(3)
-        f = _F(np.arange(n)).tolist()
         for j in range(n):
-            args = [f[j], eye, _O(), eye] + ([_G(), B[j]] if geo is not None else [])
-            out.append(L(J(*args, zero, V(prior[j])), lin))
-        dB = np.diff(B, axis=0)
+            out.append(self.frame_prior(j, B[j], prior[j], lin))
         for j in range(n - 1):
-            args = [f[j], -eye, f[j + 1], eye] + ([_G(), dB[j]] if geo is not None else [])
-            out.append(L(J(*args, zero, V(link[j])), lin))
+            out.append(self.frame_link(j, B[j + 1] - B[j], link[j], lin))
         return out
 
-    def reading(self, key: int, offset, reading, offset_cov=None) -> list:
+    def frame_constants(self) -> list:
+        """Priors of the frame's constant offsets ``O`` and (with
+        :attr:`GraphParams.beacon_geometry`) its scale and heading gradient ``G``."""
+        g, be, geo = _gtsam(), self.p.beacon_errors, self.p.beacon_geometry
+        V = g.noiseModel.Diagonal.Variances
+        off = np.array([be.offset_xy_std_m**2] * 2 + [be.theta_offset_std_rad**2])
+        out = [g.PriorFactorVector(_O(), np.zeros(3), V(off))]
+        if geo is not None:
+            out.append(g.PriorFactorVector(_G(), np.zeros(2), V(np.square(geo.priors(self.meta)))))
+        return out
+
+    def _frame_gradient(self, centre) -> np.ndarray:
+        """``B_j`` (n, 3, 2) of :meth:`frame_factors` at the centres (n, 2); zeros without
+        the geometry."""
+        B = np.zeros((len(centre), 3, 2))
+        geo = self.p.beacon_geometry
+        if geo is not None:
+            _, spacing = geo.geometry(self.meta)
+            px, py = centre[:, 0], centre[:, 1]
+            B[:, 0, 0], B[:, 0, 1] = px, -py * py - 0.25 * spacing**2
+            B[:, 1, 0], B[:, 1, 1], B[:, 2, 1] = py, px * py, py
+        return B
+
+    def frame_prior(self, j: int, B, var, lin):
+        """The prior (variances ``var`` (3,)) on the slow error ``s_j`` of chain variable
+        j, ``-E_j - o - B_j (s, g)``: a linear factor at ``lin``."""
+        g = _gtsam()
+        eye = np.eye(3)
+        geo = [_G(), B] if self.p.beacon_geometry is not None else []
+        J = g.JacobianFactor(_F(j), eye, _O(), eye, *geo, np.zeros(3),
+                             g.noiseModel.Diagonal.Variances(var))  # fmt: skip
+        return g.LinearContainerFactor(J, lin)
+
+    def frame_link(self, j: int, dB, var, lin):
+        """The change of the slow error from chain variable j to j + 1 (variances ``var``;
+        ``dB`` = ``B_{j+1} - B_j``): a linear factor at ``lin``."""
+        g = _gtsam()
+        eye = np.eye(3)
+        geo = [_G(), dB] if self.p.beacon_geometry is not None else []
+        J = g.JacobianFactor(_F(j), -eye, _F(j + 1), eye, *geo, np.zeros(3),
+                             g.noiseModel.Diagonal.Variances(var))  # fmt: skip
+        return g.LinearContainerFactor(J, lin)
+
+    def reading(self, key: int, offset, reading, offset_cov=None, chain=None) -> list:
         """Factors of one reading seen from pose ``key`` through ``offset`` (the dead-
         reckoned motion from the keyframe to the reading, as a Pose2), with the
-        offset's covariance (zero if None); a beacon fix as a pose prior of its own."""
+        offset's covariance (zero if None); a beacon fix as a pose prior of its own, or,
+        with ``chain`` = (frame variable, its centre (2,)), as :meth:`fixes` has it."""
         off = np.array([[offset.x(), offset.y(), offset.theta()]])
         oc = np.zeros((1, 3, 3)) if offset_cov is None else np.asarray(offset_cov)[None]
         d = reading[2]
@@ -367,7 +444,50 @@ class _GraphBuilder:
             arrays = {"landmark_id": np.array([j]), "range": np.array([float(d["range"])]),
                       "bearing": np.array([float(d["bearing"])])}  # fmt: skip
             return self.sightings([key], off, oc, arrays)
-        return self.fixes([key], off, oc, self.fix_arrays([reading]))
+        ch = None if chain is None else (np.array([chain[0]]), np.reshape(chain[1], (1, 2)))
+        return self.fixes([key], off, oc, self.fix_arrays([reading]), ch)
+
+
+def _linear_sightings(k, ids, X, L, bearing, rng, cov, dz, huber_k, values) -> list:
+    """Sightings as factors of their keyframe ``X(k)``, landmark ``L(j)`` and the sensor's
+    unknowns ``S``, each linearised at ``values``: GTSAM's bearing-range factor (the
+    landmark at ``L`` (n, 2) seen from the keyframe pose ``X`` (n, 3) in polar form, less
+    the measured ``bearing``, ``rng``, covariance ``cov`` (n, 2, 2)) with one more column,
+    the measurement's change ``dz`` (n, 2, 2) with ``S``; Huber's weight on the whitened
+    residual, as GTSAM's robust model has it. GTSAM's Python has no bearing-range factor
+    through an unknown mount, and one written in Python is called back per factor per
+    iteration; so the solve relinearises these, as Gauss-Newton would, once per round.
+
+    The Jacobians are in GTSAM's local coordinates: a pose moves in its own frame."""
+    g = _gtsam()
+    c, s = np.cos(X[:, 2]), np.sin(X[:, 2])
+    dx, dy = L[:, 0] - X[:, 0], L[:, 1] - X[:, 1]
+    qx, qy = c * dx + s * dy, -s * dx + c * dy  # the landmark in the keyframe's frame
+    q2 = qx * qx + qy * qy
+    q = np.sqrt(q2)
+    e = np.column_stack([wrap_angle(np.arctan2(qy, qx) - bearing), q - rng])
+    n = len(q)
+    dpol = np.empty((n, 2, 2))  # d (bearing, range) / d q
+    dpol[:, 0, 0], dpol[:, 0, 1] = -qy / q2, qx / q2
+    dpol[:, 1, 0], dpol[:, 1, 1] = qx / q, qy / q
+    dq_x = np.zeros((n, 2, 3))  # d q / d (pose's x, y in its frame, heading)
+    dq_x[:, 0, 0] = dq_x[:, 1, 1] = -1.0
+    dq_x[:, 0, 2], dq_x[:, 1, 2] = qy, -qx
+    dq_l = np.empty((n, 2, 2))  # d q / d landmark: R(theta)^T
+    dq_l[:, 0, 0], dq_l[:, 0, 1], dq_l[:, 1, 0], dq_l[:, 1, 1] = c, s, -s, c
+    W = np.linalg.cholesky(np.linalg.inv(cov)).transpose(0, 2, 1)  # W^T W = cov^-1
+    ew = np.einsum("nij,nj->ni", W, e)
+    norm = np.linalg.norm(ew, axis=1)
+    W = W * np.sqrt(np.minimum(1.0, huber_k / np.maximum(norm, 1e-300)))[:, None, None]
+    Ax, Al, As = W @ dpol @ dq_x, W @ dpol @ dq_l, -W @ dz
+    b = -np.einsum("nij,nj->ni", W, e)
+    J, LC, key_s = g.JacobianFactor, g.LinearContainerFactor, _S()
+    unit = g.noiseModel.Unit.Create(2)  # the whitening is in A and b: one model for all
+    return [
+        LC(J(x, ax, lj, al, key_s, as_, bb, unit), values)
+        for x, lj, ax, al, as_, bb in zip(_X(k).tolist(), _L(ids).tolist(), Ax, Al, As, b,
+                                          strict=True)
+    ]  # fmt: skip
 
 
 def _pose(g, row):

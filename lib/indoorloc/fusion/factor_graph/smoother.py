@@ -13,7 +13,7 @@ from ..base import COV_COLUMNS, Estimator, method_class, register_method
 from ..ekf import process_noise, unicycle_step
 from ..noise import landmark_variances
 from ..recommended import FIDUCIAL_COLUMNS
-from .graph import _F, _G, _L, _O, _X, GraphParams, _GraphBuilder, _gtsam, _pose, _poses
+from .graph import _F, _G, _L, _O, _S, _X, GraphParams, _GraphBuilder, _gtsam, _pose, _poses
 from .motion import (
     _carry,
     _compose,
@@ -24,7 +24,13 @@ from .motion import (
     calibration_update,
     keyframes,
 )
-from .readings import _landmark_std, _target, noise_scales, sensor_update
+from .readings import _landmark_std, _target, frame_chain, noise_scales, sensor_update
+
+_LINEAR_SOLVER = "SEQUENTIAL_CHOLESKY"
+"""GTSAM's linear solver of each iteration: eliminating into a Bayes net, not a Bayes tree.
+On this graph, nearly a chain, it takes half the time of the default multifrontal
+Cholesky for the same step (measured on the bench's 72k factors: 0.66 s against 1.34 s
+per iteration, the solutions equal to 1e-12)."""
 
 
 class _Recorder:
@@ -152,7 +158,7 @@ class BatchSmoother(Estimator):
         t_read = np.array([r[0] for r in rec.readings], dtype=float) - lat
         i_read = np.maximum(np.searchsorted(t_pose, t_read + 1e-9, side="right") - 1, 0)
         k_read = np.searchsorted(keys, i_read, side="right") - 1
-        kept = self._kept(k_read)
+        kept = self._kept(k_read, stream)
         motion = _Motion(s, builder.cal0, self.front.params)
         lm_ids = [int(r[2].get("landmark_id", -1)) for r in rec.readings]
         fix = np.flatnonzero(kept & (stream == "beacon"))
@@ -190,6 +196,14 @@ class BatchSmoother(Estimator):
         one = np.ones(len(obs))
         for j in np.unique(sight["landmark_id"]).tolist():
             values.insert(_L(j), np.array(self.front.landmarks[j], dtype=float))
+        # where the log does not state the mount, its yaw and the range offset are a
+        # variable of the graph: the poses' headings and the yaw trade, and solved in turn
+        # they crawl to their joint solution (MRCLAM's ran into the round cap)
+        joint = builder.mount_unknown and len(obs) > 0
+        if joint:
+            for f in builder.sensor_prior():
+                graph.add(f)
+            values.insert(_S(), builder.sensor[2:].copy())
         still = _standstill_runs(rec.still, self.front.params.gyro_timeout_s)
         cal, tol = builder.cal0.copy(), np.array(gp.calibration_tolerance)
         sensor0 = builder.sensor.copy()
@@ -198,8 +212,11 @@ class BatchSmoother(Estimator):
         ssd = np.array([0.0, 0.0, gp.mount_yaw_std_rad if builder.mount_unknown else 0.0,
                         gp.range_offset_std_m])  # fmt: skip
         scale = np.concatenate([builder.cal_prior_std, np.where(ssd > 0, ssd, 1.0)])
+        # the unknowns solved in closed form between the rounds (extrapolated), not in the graph
+        between = np.concatenate([np.ones(3, dtype=bool), np.full(4, not joint)])
         last, last_gain = None, 0.0
         n_k = len(keys)
+        kposes = ekf_pose[keys]
         odometry = sightings = cov = built = reading_sd = None
         floor = np.array([gp.motion_floor_std[0]] * 2 + [gp.motion_floor_std[1]])
         n_fixed = graph.size()  # then the odometry, then the sightings
@@ -213,9 +230,10 @@ class BatchSmoother(Estimator):
                 odometry = builder.odometry(np.arange(n_k - 1), np.arange(1, n_k), rel, cov)
                 _put(graph, n_fixed, odometry)
             state = np.concatenate([builder.sensor, np.log(builder.noise_scale)])
-            if sightings is None or (np.abs(state - built) / reading_sd).max() > 0.01:
+            if joint or sightings is None or (np.abs(state - built) / reading_sd).max() > 0.01:
                 builder.landmarks_added = set()
-                sightings = builder.sightings(k_read[obs], off_obs, oc_obs, sight)
+                at = (values, kposes) if joint else ()
+                sightings = builder.sightings(k_read[obs], off_obs, oc_obs, sight, *at)
                 _put(graph, n_fixed + n_k - 1, sightings)
                 graph.resize(n_fixed + n_k - 1 + len(sightings))
                 built = state
@@ -242,9 +260,13 @@ class BatchSmoother(Estimator):
                 used = stated.copy()
                 used[:, 3:] *= lp.fix_var_factor * builder.noise_scale
                 poses = _compose(kposes[k_read[obs]], off_obs)
-                m, self.sensor_cov = sensor_update(
-                    poses, lms, used, sensor0, ssd, builder.sensor, gp.huber_k
-                )
+                if joint:
+                    m = builder.sensor.copy()
+                    m[2:] = values.atVector(_S())
+                else:
+                    m, self.sensor_cov = sensor_update(
+                        poses, lms, used, sensor0, ssd, builder.sensor, gp.huber_k
+                    )
                 if len(obs) >= gp.landmark_noise_from_residuals > 0:
                     builder.noise_scale = noise_scales(poses, lms, stated, m)
                 new = np.concatenate([new, m])
@@ -254,9 +276,9 @@ class BatchSmoother(Estimator):
             if last is not None:
                 # the poses absorb part of each change, so the rounds converge linearly;
                 # Aitken's extrapolation along the step, at the rate the last two show
-                u, v = step / scale, last / scale
+                u, v = (step / scale)[between], (last / scale)[between]
                 rate = float(np.clip(u @ v / max(v @ v, 1e-300), 0.0, 0.9))
-                new = new + rate / (1.0 - rate) * step
+                new = new + between * rate / (1.0 - rate) * step
                 last = None
             else:
                 last = step
@@ -276,6 +298,9 @@ class BatchSmoother(Estimator):
         self.solve_s = time.perf_counter() - tic
         tic = time.perf_counter()
         marg = g.Marginals(graph, values)
+        if joint:
+            self.sensor_cov = np.zeros((4, 4))
+            self.sensor_cov[2:, 2:] = marg.marginalCovariance(_S())
         kcov = np.array([marg.marginalCovariance(_X(k)) for k in range(len(keys))])
         pose, P = _carry(motion, keys, kposes, kcov, t_pose, t_out)
         self.marginals_s = time.perf_counter() - tic
@@ -310,18 +335,16 @@ class BatchSmoother(Estimator):
             values.insert(_G(), np.zeros(2))
         return node, centre[node]
 
-    def _kept(self, k_read) -> np.ndarray:
+    def _kept(self, k_read, stream) -> np.ndarray:
         """Which readings go into the graph: one of each target per keyframe (see
-        :attr:`GraphParams.one_reading_per_keyframe`)."""
+        :attr:`GraphParams.one_reading_per_keyframe`), the first."""
         readings = self.recorder.readings
         if not self.graph_params.one_reading_per_keyframe:
             return np.ones(len(readings), dtype=bool)
-        seen: set = set()
+        target = np.array([_target(rd) for rd in readings], dtype=int).reshape(-1)
+        rows = np.column_stack([k_read, stream == "beacon", target])
         keep = np.zeros(len(readings), dtype=bool)
-        for n, (rd, k) in enumerate(zip(readings, k_read.tolist(), strict=True)):
-            target = (k, rd[1], _target(rd))
-            keep[n] = target not in seen
-            seen.add(target)
+        keep[np.unique(rows, axis=0, return_index=True)[1]] = True
         return keep
 
     def _iterate(self, graph, values, ordering):
@@ -334,6 +357,7 @@ class BatchSmoother(Estimator):
         gn = g.GaussNewtonParams()
         gn.setMaxIterations(1)
         gn.setOrdering(ordering)
+        gn.setLinearSolverType(_LINEAR_SOLVER)
         opt = g.GaussNewtonOptimizer(graph, values, gn)
         before = opt.error()
         out = opt.optimize()
@@ -341,6 +365,7 @@ class BatchSmoother(Estimator):
             lm = g.LevenbergMarquardtParams()
             lm.setMaxIterations(1)
             lm.setOrdering(ordering)
+            lm.setLinearSolverType(_LINEAR_SOLVER)
             opt = g.LevenbergMarquardtOptimizer(graph, values, lm)
             out = opt.optimize()
         self.iterations += opt.iterations()
@@ -356,7 +381,8 @@ class ISAM2Smoother(BatchSmoother):
     affected part of the solution. The pose reported between readings is the latest
     keyframe's estimate carried by the dead-reckoned motion since. Online, the motion's
     calibration is the filter's as it goes (its bias estimate, unit scales): the
-    alternation of the batch needs the whole log.
+    alternation of the batch needs the whole log. Northstar's fixes hang on the frame's
+    chain as in the batch, the chain grown a variable at a time (:meth:`_frame_node`).
     """
 
     def result(self, frame: pd.DataFrame) -> pd.DataFrame:
@@ -386,6 +412,58 @@ class ISAM2Smoother(BatchSmoother):
         self._now = None
         self.updates = 0
         self.factors = graph.size()
+        self._travel_key = 0.0  # m travelled to the last keyframe
+        self._chain: dict = {"n": 0, "end": None}
+        """The frame chain so far: its number of variables, the last one's travel, centre,
+        slow variance and gradient, and the iSAM2 index of the last one's end term."""
+
+    def _frame_node(self, rd, travel: float, graph, values):
+        """The frame variable of Northstar fix ``rd`` taken at ``travel`` (m): the last
+        one, or a new one after :attr:`GraphParams.frame_node_travel_m` (the batch's rule,
+        :meth:`BatchSmoother._frame_chain`), its factors into ``graph`` and its start into
+        ``values``. None for a beacon whose fixes err independently (or by marker).
+
+        The factors are the batch's (:meth:`_GraphBuilder.frame_factors`) for the chain
+        so far: a link and half a prior on each end per link, and half a prior at each end
+        of the chain (the Gauss-Markov density, exactly); the last variable's end term goes
+        when the next variable comes (returned as ``(variable, centre), end``, ``end`` the
+        factor's position in ``graph``, or None)."""
+        gp, b, ch = self.graph_params, self.builder, self._chain
+        if gp.beacon_errors is None or any(c in rd[2] for c in FIDUCIAL_COLUMNS):
+            return None, None
+        if ch["n"] and travel - ch["travel"] < gp.frame_node_travel_m:
+            return (ch["n"] - 1, ch["centre"]), None
+        g, j = _gtsam(), ch["n"]
+        fx = b.fix_arrays([rd])
+        centre = fx["z"][0, :2]
+        slow = (1.0 - gp.beacon_errors.white_frac) * fx["v"][0]
+        B = b._frame_gradient(centre[None])[0]
+        values.insert(_F(j), g.Pose2(centre[0], centre[1], 0.0))
+        # the batch's linearisation point: each variable at its start
+        lin = g.Values()
+        lin.insert(_F(j), g.Pose2(centre[0], centre[1], 0.0))
+        constants = [(_O(), np.zeros(3))] + [(_G(), np.zeros(2))] * (gp.beacon_geometry is not None)
+        for key, v0 in constants:
+            lin.insert(key, v0)
+        if j == 0:
+            for f in b.frame_constants():
+                graph.add(f)
+            for key, v0 in constants:
+                values.insert(key, v0)
+            graph.add(b.frame_prior(0, B, 2.0 * slow, lin))  # the chain's start
+        else:
+            lin.insert(_F(j - 1), g.Pose2(ch["centre"][0], ch["centre"][1], 0.0))
+            d = np.array([travel - ch["travel"]])
+            both = np.vstack([ch["slow"], slow])
+            prior, link = frame_chain(d, both, np.zeros(3), gp.beacon_errors.corr_length_m)
+            half = 1.0 / (1.0 / prior - 0.5 / both)  # the link's share of each prior
+            graph.add(b.frame_link(j - 1, B - ch["B"], link[0], lin))
+            graph.add(b.frame_prior(j - 1, ch["B"], half[0], lin))
+            graph.add(b.frame_prior(j, B, half[1], lin))
+        end = graph.size()
+        graph.add(b.frame_prior(j, B, 2.0 * slow, lin))  # the chain's end, for now
+        ch.update(n=j + 1, travel=travel, centre=centre, slow=slow, B=B)
+        return (j, centre), end
 
     def _since_key(self):
         """The steps since the last keyframe and their motion model at the current C."""
@@ -412,6 +490,7 @@ class ISAM2Smoother(BatchSmoother):
             values.insert(_X(self._key + 1), _pose(g, self.front.pose))
             self._key += 1
             self._key_step += n
+            self._travel_key += travel
             self._seen = set()
             n = 0
             s, motion = self._since_key()
@@ -421,16 +500,24 @@ class ISAM2Smoother(BatchSmoother):
         off = _pose(g, motion.relative(0, i)[0]) if n else g.Pose2()
         off_cov = motion.covariance(0, i)[0] if n else None
         target = (rd[1], _target(rd))
+        end = None
         if not (gp.one_reading_per_keyframe and target in self._seen):
             self._seen.add(target)
-            for f in self.builder.reading(self._key, off, rd, off_cov):
+            chain = None
+            if rd[1] == "beacon":
+                at = self._travel_key + float(np.abs(s["dP"][:i]).sum())
+                chain, end = self._frame_node(rd, at, graph, values)
+            for f in self.builder.reading(self._key, off, rd, off_cov, chain):
                 graph.add(f)
         for j in self.builder.landmarks_added:
             if not self.isam.valueExists(_L(j)) and not values.exists(_L(j)):
                 values.insert(_L(j), np.array(self.front.landmarks[j], dtype=float))
         if graph.size() == 0:
             return  # a reading thinned out at this keyframe: nothing new to solve
-        self.isam.update(graph, values)
+        old_end = [] if end is None or self._chain["end"] is None else [self._chain["end"]]
+        out = self.isam.update(graph, values, old_end)
+        if end is not None:
+            self._chain["end"] = int(out.getNewFactorsIndices()[end])
         self.updates += 1
         self.factors += graph.size()
         est = self.isam.calculateEstimatePose2(_X(self._key))
