@@ -64,7 +64,6 @@ from .ekf import (
     SCALE_EKF_PARAMS,
     EKFParams,
     OdometryScaleParams,
-    _StatePassingEKF,
     beacon_model,
     sensor_mount,
 )
@@ -173,8 +172,7 @@ class MarkerMapEKF(EKF):
         self.markers = marker_map(self.meta)
         self.i_marker = {j: self.n_state + 3 * k for k, j in enumerate(sorted(self.markers))}
         self.n_state += 3 * len(self.markers)
-        self.kf = _StatePassingEKF(self.n_state, 1)
-        self.kf.x = np.zeros(self.n_state)
+        self.kf = self._new_filter(self.n_state)
 
     def start(self, t_s: float, pose0, cov0=None) -> None:
         super().start(t_s, pose0, cov0)

@@ -66,7 +66,6 @@ from .core import EKF, motion_input
 from .core import _calibration as _calibration
 from .core import _chi2_gates as _chi2_gates
 from .core import _diag3 as _diag3
-from .core import _StatePassingEKF as _StatePassingEKF
 from .models import (
     BeaconNoise,
     beacon_model,

@@ -19,6 +19,7 @@ Two ways to run the same equations, by configuration:
 from __future__ import annotations
 
 import bisect
+import functools
 import math
 import warnings
 from collections import deque
@@ -26,7 +27,6 @@ from dataclasses import replace
 
 import numpy as np
 import pandas as pd
-from filterpy.kalman import ExtendedKalmanFilter
 from scipy.stats import chi2
 
 from ...geometry import wrap_angle
@@ -102,11 +102,25 @@ def _pad(H: np.ndarray, n: int) -> np.ndarray:
     return Hn
 
 
-class _StatePassingEKF(ExtendedKalmanFilter):
-    """filterpy's EKF with a non-linear mean: ``predict(u)`` sets x to ``u`` = f(x)."""
+class _ArrayState:
+    """What the array path keeps of a filter: state ``x``, covariance ``P`` and the last
+    step's Jacobian ``F`` (the attributes of filterpy's filter that the kernels use)."""
 
-    def predict_x(self, u=0):
-        self.x = u
+    def __init__(self, n: int):
+        self.x, self.P, self.F = np.zeros(n), np.eye(n), np.eye(n)
+
+
+@functools.cache
+def _state_passing_ekf() -> type:
+    """filterpy's EKF with a non-linear mean: ``predict(u)`` sets x to ``u`` = f(x).
+    Imported here, not with the module: only the reference path needs filterpy."""
+    from filterpy.kalman import ExtendedKalmanFilter
+
+    class StatePassingEKF(ExtendedKalmanFilter):
+        def predict_x(self, u=0):
+            self.x = u
+
+    return StatePassingEKF
 
 
 class EKF(Estimator):
@@ -200,8 +214,16 @@ class EKF(Estimator):
             b.index, self.n_state = self.n_state, self.n_state + b.size
         self._block = {b.name: b for b in self.blocks}
         if not hasattr(self, "kf"):  # a subclass may bring its own (the UKF's)
-            self.kf = _StatePassingEKF(self.n_state, 1)
-            self.kf.x = np.zeros(self.n_state)
+            self.kf = self._new_filter(self.n_state)
+
+    def _new_filter(self, n: int):
+        """The object holding x, P and F for ``n`` states: filterpy's EKF on the
+        reference path, else a plain holder (no filterpy import)."""
+        if not self.filterpy:
+            return _ArrayState(n)
+        kf = _state_passing_ekf()(n, 1)
+        kf.x = np.zeros(n)
+        return kf
 
     # --- lifecycle ---------------------------------------------------------------------
     def start(self, t_s: float, pose0, cov0=None) -> None:
