@@ -216,6 +216,56 @@ def test_the_ukf_runs_equal_its_message_by_message_replay():
     assert np.abs(a.to_numpy() - b.to_numpy()).max() < 1e-12
 
 
+def _filterpy_update(self, t_s, stream, z, R, hx, angles):
+    """UKF._ukf_update through filterpy's ``UnscentedKalmanFilter.update`` and its
+    ``unscented_transform`` (sigma points one by one through ``hx``): the reference of
+    kernels.ukf_update."""
+    from filterpy.kalman import unscented_transform
+
+    kf, idx = self.kf, np.flatnonzero(angles)
+
+    def residual(a, b):
+        d = np.subtract(a, b)
+        d[idx] = wrap_angle(d[idx])
+        return d
+
+    def mean(sigmas, Wm):
+        m = Wm @ sigmas
+        for i in idx:
+            m[i] = math.atan2(Wm @ np.sin(sigmas[:, i]), Wm @ np.cos(sigmas[:, i]))
+        return m
+
+    kf.sigmas_f = kf.points_fn.sigma_points(kf.x, kf.P)
+    sig_h = np.atleast_2d([hx(s) for s in kf.sigmas_f])
+    zp, S = unscented_transform(sig_h, kf.Wm, kf.Wc, R, mean, residual)
+    y = residual(z, zp)
+    nis = float(y @ np.linalg.solve(S, y))
+    ok = nis <= self._gates[len(z)]
+    self.nis_log.append((t_s, stream, nis, len(z), ok))
+    if ok:
+        kf.z_mean, kf.residual_z = mean, residual
+        kf.update(np.asarray(z, dtype=float), R=R, hx=hx)
+        kf.P = 0.5 * (kf.P + kf.P.T)
+    return ok
+
+
+def test_the_compiled_ukf_update_is_filterpys():
+    """kernels.ukf_update against filterpy's update over a log with every update the
+    UKF makes (beacon fixes with and without their heading, flips, a kidnapping and
+    its resets, landmarks, zero-rate gyro updates at the stops): the same to 1e-9."""
+    log = _kidnapped_northstar_log()
+    fast, ref = make("ukf", log), make("ukf", log)
+    ref._ukf_update = _filterpy_update.__get__(ref)
+    a, b = localize(log, fast), localize(log, ref)
+    assert len(a) == len(b) > 1000
+    assert np.abs(a.to_numpy() - b.to_numpy()).max() < 1e-9
+    nis_a, nis_b = fast.nis_frame(), ref.nis_frame()
+    assert set(nis_a.stream) == {"beacon", "landmark_obs", "gyro"}
+    assert set(nis_a.dof) == {1, 2, 3} and fast.resets >= 1 and fast.flips >= 1
+    assert (nis_a.accepted == nis_b.accepted).all()
+    assert np.abs(nis_a.nis - nis_b.nis).max() < 1e-9 * max(1.0, nis_b.nis.abs().max())
+
+
 def _rts_reference(est) -> np.ndarray:
     """The RTS recursion in numpy over the steps ``est`` recorded (Bar-Shalom Sec. 8.6)."""
     t, x, P, F = (np.concatenate([np.asarray(c[k]) for c in est.recorded]) for k in range(4))

@@ -1,13 +1,18 @@
-"""The EKF's model through filterpy's unscented Kalman filter.
+"""The EKF's model through the unscented Kalman filter, on filterpy's sigma points.
 
 Same state (x, y, theta, gyro bias), inputs, noise (the EKF's own ``_beacon_R`` and
 ``_landmark_R``, ``fix_var_factor`` included), gating, flip handling and landmark
 guards as :class:`~indoorloc.fusion.ekf.EKF`; the difference is how the non-linear motion and
 measurement models carry the uncertainty: sigma points (van der Merwe's scaled set)
-instead of Jacobians. Angles need care in three places, which is what filterpy's hooks
-are for: the mean of sigma points (a circular mean for theta), residuals (wrapped),
-and the state update (wrapped). filterpy's UKF updates with ``P - K S K^T``, not the
-Joseph form; P is symmetrised after every step.
+instead of Jacobians. Angles need care in three places: the mean of sigma points (a
+circular mean for theta), residuals (wrapped), and the state update (wrapped).
+
+The filter object is filterpy's ``UnscentedKalmanFilter`` (its sigma points and weights;
+filterpy is imported when a UKF is made, not with this module). Prediction and update
+are compiled (:func:`~indoorloc.fusion.ekf.kernels.ukf_predict`,
+:func:`~indoorloc.fusion.ekf.kernels.ukf_update`); filterpy's ``predict`` and ``update``
+with the hooks below are their reference in the tests. The update is filterpy's
+``P - K S K^T``, not the Joseph form; P is symmetrised after every step.
 """
 
 from __future__ import annotations
@@ -15,14 +20,18 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from filterpy.kalman import MerweScaledSigmaPoints, UnscentedKalmanFilter
-from filterpy.kalman import unscented_transform as ut
 
 from ..geometry import wrap_angle
 from .base import register_method
 from .ekf import EKF, EKFParams, _wrap, kernels
 
 __all__ = ["UKF"]
+
+# which components of a measurement are angles (the update kernel's ``angles``)
+BIAS_ANGLES = np.array([False])
+XY_ANGLES = np.array([False, False])
+XY_HEADING_ANGLES = np.array([False, False, True])
+RANGE_BEARING_ANGLES = np.array([False, True])
 
 
 def _state_mean(sigmas, Wm):
@@ -51,7 +60,8 @@ def _state_add(x, dx):
 
 @register_method("ukf")
 class UKF(EKF):
-    """Unscented Kalman filter on the EKF's model (``filterpy.kalman.UnscentedKalmanFilter``).
+    """Unscented Kalman filter on the EKF's model (``filterpy.kalman.UnscentedKalmanFilter``
+    holds its state and sigma-point weights; its steps are compiled kernels).
 
     Parameters
     ----------
@@ -70,6 +80,8 @@ class UKF(EKF):
         beta: float = 2.0,
         kappa: float = 0.0,
     ):
+        from filterpy.kalman import MerweScaledSigmaPoints, UnscentedKalmanFilter
+
         points = MerweScaledSigmaPoints(
             4, alpha, beta, kappa, sqrt_method=_upper_cholesky, subtract=_state_residual
         )
@@ -127,40 +139,24 @@ class UKF(EKF):
         kernels.ukf_predict(kf.x, kf.P, self._Q, W, cfg, dt, dP, w, int(gyro), q_th)  # int: see EKF
 
     # --- updates --------------------------------------------------------------------------
-    def _ukf_update(self, t_s: float, stream: str, z, R, hx, angle_idx) -> bool:
-        """Gated unscented update of measurement ``z`` with model ``hx``."""
+    def _ukf_update(self, t_s: float, stream: str, z, R, hx, angles) -> bool:
+        """Gated unscented update of measurement ``z`` with model ``hx`` (vectorised: a
+        row of measurements per row of states), ``angles`` flagging its angle components:
+        :func:`~indoorloc.fusion.ekf.kernels.ukf_update` on fresh sigma points (several
+        updates may share one prediction)."""
         kf = self.kf
-        # fresh sigma points: several updates may share one prediction
-        kf.sigmas_f = kf.points_fn.sigma_points(kf.x, kf.P)
-
-        def residual(a, b):
-            d = np.subtract(a, b)
-            for i in angle_idx:
-                d[i] = _wrap(d[i])
-            return d
-
-        def mean(sigmas, Wm):
-            m = Wm @ sigmas
-            for i in angle_idx:
-                m[i] = math.atan2(Wm @ np.sin(sigmas[:, i]), Wm @ np.cos(sigmas[:, i]))
-            return m
-
-        sig_h = np.atleast_2d([hx(s) for s in kf.sigmas_f])
-        zp, S = ut(sig_h, kf.Wm, kf.Wc, R, mean, residual)
-        y = residual(z, zp)
-        nis = float(y @ np.linalg.solve(S, y))
-        ok = nis <= self._gates[len(z)]
+        sig = kernels.sigma_points(kf.x, kf.P, self._weights)
+        sig_h = np.ascontiguousarray(hx(sig), dtype=float)
+        z = np.asarray(z, dtype=float)
+        gate = self._gates[len(z)]
+        nis = kernels.ukf_update(kf.x, kf.P, sig, sig_h, z, R, self._weights, angles, gate)
+        ok = nis <= gate
         self.nis_log.append((t_s, stream, nis, len(z), ok))
-        if not ok:
-            return False
-        kf.z_mean, kf.residual_z = mean, residual
-        kf.update(np.asarray(z, dtype=float), R=R, hx=hx)
-        kf.P = 0.5 * (kf.P + kf.P.T)
-        return True
+        return ok
 
     def _zero_rate_update(self, t_s: float, w_rad_s: float) -> None:
         R = np.array([[self.params.gyro_sample_std_rad_s**2]])
-        self._ukf_update(t_s, "gyro", np.array([w_rad_s]), R, lambda s: s[3:4], ())
+        self._ukf_update(t_s, "gyro", np.array([w_rad_s]), R, lambda s: s[..., 3:4], BIAS_ANGLES)
 
     def on_beacon(self, t_s: float, d: dict):
         self._advance(t_s)
@@ -170,20 +166,23 @@ class UKF(EKF):
         mx, my, mt = self.beacon_mount
 
         def hx(s):
-            c, sn = math.cos(s[2]), math.sin(s[2])
-            return np.array([s[0] + c * mx - sn * my, s[1] + sn * mx + c * my, _wrap(s[2] + mt)])
+            th = s[..., 2]
+            c, sn = np.cos(th), np.sin(th)
+            return np.stack(
+                [s[..., 0] + c * mx - sn * my, s[..., 1] + sn * mx + c * my, _wrap(th + mt)], -1
+            )
 
-        px, py, pth = hx(self.kf.x)
+        px, py, pth = hx(self.kf.x).tolist()
         R = self._beacon_R(d, px, py)
         zx, zy, dth = self._delayed_fix_shift(t_s, float(d["x"]), float(d["y"]), pth)
         r_th, ambiguous = self._heading_residual(float(d["theta"]), pth - dth, R[2, 2])
         if ambiguous or not p.use_beacon_heading:
-            ok = self._ukf_update(
-                t_s, "beacon", np.array([zx, zy]), R[:2, :2], lambda s: hx(s)[:2], ()
-            )
+            z = np.array([zx, zy])
+            R2 = np.ascontiguousarray(R[:2, :2])
+            ok = self._ukf_update(t_s, "beacon", z, R2, lambda s: hx(s)[..., :2], XY_ANGLES)
         else:
             z = np.array([zx, zy, _wrap(pth + r_th)])  # the chosen heading hypothesis
-            ok = self._ukf_update(t_s, "beacon", z, R, hx, (2,))
+            ok = self._ukf_update(t_s, "beacon", z, R, hx, XY_HEADING_ANGLES)
         return self._fix_outcome(ok, zx, zy, float(d["theta"]), R)
 
     def on_landmark_obs(self, t_s: float, d: dict):
@@ -193,14 +192,15 @@ class UKF(EKF):
         mx, my, mt = self.landmark_mount
 
         def hx(s):
-            c, sn = math.cos(s[2]), math.sin(s[2])
-            dx = lm[0] - (s[0] + c * mx - sn * my)
-            dy = lm[1] - (s[1] + sn * mx + c * my)
-            return np.array([math.hypot(dx, dy), _wrap(math.atan2(dy, dx) - s[2] - mt)])
+            th = s[..., 2]
+            c, sn = np.cos(th), np.sin(th)
+            dx = lm[0] - (s[..., 0] + c * mx - sn * my)
+            dy = lm[1] - (s[..., 1] + sn * mx + c * my)
+            return np.stack([np.hypot(dx, dy), _wrap(np.arctan2(dy, dx) - th - mt)], -1)
 
         R = self._landmark_R(float(d["range"]))
         z = np.array([float(d["range"]), wrap_angle(float(d["bearing"]))])
-        return self._ukf_update(t_s, "landmark_obs", z, R, hx, (1,))
+        return self._ukf_update(t_s, "landmark_obs", z, R, hx, RANGE_BEARING_ANGLES)
 
 
 UKF._runs_as = UKF

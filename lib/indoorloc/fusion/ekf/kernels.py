@@ -1,4 +1,5 @@
-"""The EKF's array path, compiled: prediction, a run of predictions, the gated update.
+"""The EKF's array path, compiled: prediction, a run of predictions, the gated update;
+the UKF's prediction and update.
 
 Why numba: at the EKF's size (4 to 15 states) the arithmetic of a step is a few
 hundred flops, well under a microsecond, while numpy spends about a microsecond on
@@ -29,7 +30,9 @@ __all__ = [
     "motion_noise",
     "predict",
     "rts_backward",
+    "sigma_points",
     "ukf_predict",
+    "ukf_update",
     "update",
 ]
 
@@ -81,6 +84,18 @@ def model_config(params, blocks) -> np.ndarray:
 @njit(cache=True)
 def _wrap(a):
     return (a + math.pi) % TWO_PI - math.pi
+
+
+@njit(cache=True)
+def _mul_into(out, A, B, b_transposed):
+    """out <- A B (A B^T when ``b_transposed``): loops, not BLAS, for the few-by-few
+    matrices of one step, where a BLAS call costs more than the arithmetic."""
+    for r in range(out.shape[0]):
+        for c in range(out.shape[1]):
+            acc = 0.0
+            for k in range(A.shape[1]):
+                acc += A[r, k] * (B[c, k] if b_transposed else B[k, c])
+            out[r, c] = acc
 
 
 @njit(cache=True)
@@ -199,13 +214,12 @@ def dead_reckon(odo, t, dt, dP, w, gyro, bias):
 
 
 @njit(cache=True)
-def ukf_predict(x, P, Q, W, cfg, dt, dP, w, gyro, q_th):
-    """The UKF's prediction in place (state of 4, no blocks): van der Merwe's scaled
-    sigma points of (x, P) (``W`` rows: Wm, Wc, and lambda + n in ``W[2, 0]``; angles
-    wrapped), each moved by the mid-point unicycle step
-    (:func:`~indoorloc.fusion.ekf.models.unicycle_mean`), their circular mean and
-    wrapped spread, plus Q (:func:`motion_noise` at the mean's mid-point heading)."""
-    n = 4
+def sigma_points(x, P, W):
+    """Van der Merwe's scaled sigma points of (x, P), (2n + 1, n), as filterpy's
+    ``MerweScaledSigmaPoints`` with the UKF's hooks makes them: x, then x plus and minus
+    each row of the upper Cholesky factor of (lambda + n) P (``W[2, 0]``), the heading
+    wrapped."""
+    n = x.shape[0]
     L = np.zeros((n, n))  # Cholesky factor of (lambda + n) P, lower
     for i in range(n):
         for j in range(i + 1):
@@ -222,6 +236,18 @@ def ukf_predict(x, P, Q, W, cfg, dt, dP, w, gyro, q_th):
             sig[n + k + 1, i] = x[i] - L[i, k]
         sig[k + 1, 2] = _wrap(sig[k + 1, 2])
         sig[n + k + 1, 2] = _wrap(sig[n + k + 1, 2])
+    return sig
+
+
+@njit(cache=True)
+def ukf_predict(x, P, Q, W, cfg, dt, dP, w, gyro, q_th):
+    """The UKF's prediction in place (state of 4, no blocks): the :func:`sigma_points`
+    of (x, P) (``W`` rows: Wm, Wc, and lambda + n in ``W[2, 0]``), each moved by the
+    mid-point unicycle step (:func:`~indoorloc.fusion.ekf.models.unicycle_mean`), their
+    circular mean and wrapped spread, plus Q (:func:`motion_noise` at the mean's
+    mid-point heading)."""
+    n = 4
+    sig = sigma_points(x, P, W)
     mean = np.zeros(n)
     sn = cs = 0.0
     for j in range(2 * n + 1):
@@ -256,6 +282,68 @@ def ukf_predict(x, P, Q, W, cfg, dt, dP, w, gyro, q_th):
         x[r] = mean[r]
         for c in range(n):
             P[r, c] = 0.5 * (Pn[r, c] + Pn[c, r])
+
+
+@njit(cache=True)
+def ukf_update(x, P, sig, sig_h, z, R, W, angles, gate):
+    """Gated unscented update in place, as filterpy's ``UnscentedKalmanFilter.update``
+    with the UKF's hooks: ``sig`` (2n + 1, n) the :func:`sigma_points` of (x, P),
+    ``sig_h`` (2n + 1, m) their predicted measurements, ``angles`` (m,) which of the m
+    components are angles (circular mean, wrapped residuals). zp and S = R + the
+    weighted spread of ``sig_h``; Pxz the cross spread about x; K = Pxz S^-1; then
+    x <- x + K (z - zp) (heading wrapped), P <- P - K S K^T (symmetrised). Returns the
+    NIS; x and P change only when it is inside ``gate``."""
+    n, m, ns = x.shape[0], z.shape[0], sig.shape[0]
+    zp = np.zeros(m)
+    for c in range(m):
+        if angles[c]:
+            sn = cs = 0.0
+            for j in range(ns):
+                sn += W[0, j] * math.sin(sig_h[j, c])
+                cs += W[0, j] * math.cos(sig_h[j, c])
+            zp[c] = math.atan2(sn, cs)
+        else:
+            for j in range(ns):
+                zp[c] += W[0, j] * sig_h[j, c]
+    S = R.copy()
+    Pxz = np.zeros((n, m))
+    dz, dx = np.empty(m), np.empty(n)
+    for j in range(ns):
+        for c in range(m):
+            dz[c] = _wrap(sig_h[j, c] - zp[c]) if angles[c] else sig_h[j, c] - zp[c]
+        for i in range(n):
+            dx[i] = sig[j, i] - x[i]
+        dx[2] = _wrap(dx[2])
+        for r in range(m):
+            for c in range(m):
+                S[r, c] += W[1, j] * dz[r] * dz[c]
+        for r in range(n):
+            for c in range(m):
+                Pxz[r, c] += W[1, j] * dx[r] * dz[c]
+    y = np.empty(m)
+    for c in range(m):
+        y[c] = _wrap(z[c] - zp[c]) if angles[c] else z[c] - zp[c]
+    Sinv = _inverse(S)
+    nis = 0.0
+    for r in range(m):
+        for c in range(m):
+            nis += y[r] * Sinv[r, c] * y[c]
+    if not nis <= gate:
+        return nis
+    K, KS, KSK = np.empty((n, m)), np.empty((n, m)), np.empty((n, n))
+    _mul_into(K, Pxz, Sinv, False)
+    _mul_into(KS, K, S, False)
+    _mul_into(KSK, KS, K, True)
+    for r in range(n):
+        acc = 0.0
+        for c in range(m):
+            acc += K[r, c] * y[c]
+        x[r] += acc
+    x[2] = _wrap(x[2])
+    for r in range(n):
+        for c in range(r + 1):
+            P[r, c] = P[c, r] = 0.5 * ((P[r, c] - KSK[r, c]) + (P[c, r] - KSK[c, r]))
+    return nis
 
 
 @njit(cache=True)
