@@ -3,6 +3,7 @@ kidnapping (thesis Sec. 2.1.1), and its resampler."""
 
 from __future__ import annotations
 
+import math
 from dataclasses import replace
 
 import numpy as np
@@ -11,8 +12,9 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from indoorloc.experiments.consistent_filter import MatchedConfig, matched_log
-from indoorloc.fusion import localize, make
+from indoorloc.fusion import localize, make, pf
 from indoorloc.fusion.pf import ParticleFilter, PFParams, low_variance_resample
+from indoorloc.geometry import wrap_angle
 
 KIDNAP_S = 30.0
 # Northstar alone localizes only in its good field: keep the wander within ~2 m of home
@@ -119,3 +121,118 @@ def test_the_logs_calibration_corrects_the_motion_as_in_the_ekf():
     assert pf.calibration["gyro_bias_rad_s"] == pytest.approx(0.01 / 1.02)
     bare = ParticleFilter(meta={}, params=PFParams(n_particles=10))
     assert bare.calibration["gyro_bias_rad_s"] == PFParams().gyro_bias_rad_s
+
+
+# --- the compiled per-particle loops against their numpy formulas ----------------------
+def _move_numpy(x, dx, dy, dth, g, std):
+    g = g * std
+    bx, by, bth = dx + g[:, 0], dy + g[:, 1], dth + g[:, 2]
+    c, s = np.cos(x[:, 2]), np.sin(x[:, 2])
+    x[:, 0] += c * bx - s * by
+    x[:, 1] += s * bx + c * by
+    x[:, 2] = wrap_angle(x[:, 2] + bth)
+
+
+def _landmark_likelihood_numpy(x, mount, lx, ly, zr, zb, sr, sb, outlier, density):
+    mx, my, mt = mount
+    c, s = np.cos(x[:, 2]), np.sin(x[:, 2])
+    dx, dy = lx - (x[:, 0] + c * mx - s * my), ly - (x[:, 1] + s * mx + c * my)
+    eb = wrap_angle(zb - (np.arctan2(dy, dx) - (x[:, 2] + mt)))
+    r = np.hypot(dx, dy)
+    lik = np.exp(-0.5 * ((zr - r) / sr) ** 2 - 0.5 * (eb / sb) ** 2) / (2 * math.pi * sr * sb)
+    return (1 - outlier) * lik + outlier * density
+
+
+def _reweigh_numpy(weights, lik):
+    w = weights * lik
+    total = float(w.sum())
+    weights[:] = w / total if total > 0 else 1.0 / len(w)
+    return total, 1.0 / float(weights @ weights)
+
+
+def _mean_cov_numpy(x, w):
+    th = math.atan2(float(w @ np.sin(x[:, 2])), float(w @ np.cos(x[:, 2])))
+    mean = np.array([float(w @ x[:, 0]), float(w @ x[:, 1]), th])
+    e = x - mean
+    e[:, 2] = wrap_angle(e[:, 2])
+    return mean, (e * w[:, None]).T @ e
+
+
+def _systematic_numpy(weights, u0):
+    c = np.cumsum(weights)
+    c[-1] = 1.0
+    return np.searchsorted(c, (u0 + np.arange(len(weights))) / len(weights), side="left")
+
+
+NUMPY_FORMULAS = {
+    "_move": _move_numpy,
+    "_landmark_likelihood": _landmark_likelihood_numpy,
+    "_reweigh": _reweigh_numpy,
+    "_mean_cov": _mean_cov_numpy,
+    "_systematic": _systematic_numpy,
+}
+
+
+def _particles(rng, n=2000):
+    """A cloud across the heading's cut, with a few particles on it."""
+    x = np.column_stack([rng.normal(1.0, 0.5, n), rng.normal(2.0, 0.5, n), rng.normal(3.1, 0.3, n)])
+    x[:, 2] = wrap_angle(x[:, 2])
+    x[:5, 2] = -math.pi
+    return x
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_the_compiled_particle_loops_are_their_numpy_formulas(seed):
+    """Each kernel on the same particles and draws as its numpy formula: to 1e-12 (the
+    C library's trig against numpy's vectorised trig, sums in another order), and the
+    resampler's indices exactly (one cumulative sum, in order, in both)."""
+    rng = np.random.default_rng(seed)
+    x, g = _particles(rng), rng.normal(size=(2000, 3))
+    std = np.array([0.01, 0.005, 0.02])
+    a, b = x.copy(), x.copy()
+    pf._move(a, 0.05, 0.001, 0.3, g, std)
+    _move_numpy(b, 0.05, 0.001, 0.3, g, std)
+    assert np.abs(a[:, :2] - b[:, :2]).max() < 1e-12
+    assert np.abs(wrap_angle(a[:, 2] - b[:, 2])).max() < 1e-12
+    assert np.all((a[:, 2] >= -math.pi) & (a[:, 2] < math.pi))
+    args = (x, np.array([0.1, -0.05, 0.2]), 2.5, 1.0, 1.3, -2.9, 0.05, 0.03, 0.05, 0.02)
+    la, lb = pf._landmark_likelihood(*args), _landmark_likelihood_numpy(*args)
+    assert np.abs(la - lb).max() < 1e-12 * lb.max()
+    wa, wb = rng.dirichlet(np.ones(2000)), None
+    wb = wa.copy()
+    (ta, ea), (tb, eb) = pf._reweigh(wa, la), _reweigh_numpy(wb, la)
+    assert abs(ta - tb) < 1e-12 * tb and abs(ea - eb) < 1e-9 * eb
+    assert np.abs(wa - wb).max() < 1e-12 * wb.max()
+    (ma, ca), (mb, cb) = pf._mean_cov(x, wa), _mean_cov_numpy(x, wb)
+    assert np.abs(ma - mb).max() < 1e-12 and np.abs(ca - cb).max() < 1e-12
+    for u0 in (0.0, rng.random(), 1.0 - 1e-12):
+        assert np.array_equal(pf._systematic(wa, u0), _systematic_numpy(wa, u0))
+
+
+def test_the_compiled_filter_is_as_accurate_as_its_numpy_formulas(monkeypatch):
+    """Not bit for bit (see the module docstring) but alike in what it finds: over four
+    seeds of a landmark log with a kidnapping, the position RMSE after the global search
+    agrees with that of the filter on the numpy formulas to 10 %, and so does the count
+    of particles injected."""
+    log = matched_log(np.random.default_rng(5), LANDMARKS)
+
+    def runs():
+        out = []
+        for seed in range(4):
+            est = make("pf", log, landmarks=log.landmarks, params=PFParams(seed=seed))
+            est_t = localize(log, est)
+            gt = log.ground_truth
+            e = np.hypot(est_t.x - np.interp(est_t.t, gt.t, gt.x),
+                         est_t.y - np.interp(est_t.t, gt.t, gt.y))  # fmt: skip
+            t = est_t.t
+            e = e[((t > 25.0) & (t < KIDNAP_S)) | (t > KIDNAP_S + 5.0)]  # found, not moved
+            out.append((float(np.sqrt(np.mean(e**2))), est.injected))
+        return np.array(out)
+
+    compiled = runs()
+    for name, fn in NUMPY_FORMULAS.items():
+        monkeypatch.setattr(pf, name, fn)
+    reference = runs()
+    assert compiled[:, 0].mean() < 0.1  # the search succeeded: a real test of alike
+    assert abs(compiled[:, 0].mean() / reference[:, 0].mean() - 1.0) < 0.1
+    assert abs(compiled[:, 1].sum() / reference[:, 1].sum() - 1.0) < 0.1

@@ -12,8 +12,8 @@ and Fox 2005, Table 8.3):
   (:class:`~indoorloc.fusion.motion_input.MotionInput`) and the gyro's (bias-corrected)
   turn, corrected by the log's ``[calibration]`` table as the EKF corrects them,
   accumulated in plain floats between measurements and applied to all particles at
-  once with noise of the accumulated variance (vectorised numpy: one draw per
-  measurement, not per 50 Hz sample);
+  once with noise of the accumulated variance (one draw per measurement, not per 50 Hz
+  sample);
 * weights: beacon fixes (position and heading, noise from
   :class:`~indoorloc.fusion.ekf.BeaconNoise`, heading-flip hypotheses as a mixture)
   and landmark range/bearing, each mixed with a small uniform outlier density so that
@@ -26,6 +26,15 @@ and Fox 2005, Table 8.3):
   latest beacon fix (sensor resetting) or, without one, uniformly over the floor; every
   fix also seeds a small share of particles (a mixture proposal), which is what finds
   the pose from a uniform start, where no prior particle lies near the truth.
+
+The per-particle loops (the motion, the landmark likelihood, the weights, the weighted
+mean and covariance, the resampler's search) are compiled with numba: on 2000
+particles numpy spent more on its calls than on the arithmetic. Every random number
+is still drawn from the filter's numpy generator, in the same order, so a seed gives
+the same draws; but numba's sin, cos, exp and atan2 (the C library's) may differ from
+numpy's vectorised ones in the last place, and its sums run in another order, so the
+estimate is not numpy's to the bit. The tests hold each kernel to its numpy formula
+(1e-12) and the filter's accuracy over seeds to that of the numpy formulas.
 """
 
 from __future__ import annotations
@@ -34,6 +43,7 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
+from numba import njit
 
 from ..geometry import wrap_angle
 from ..logs.sensors import sensor_mount
@@ -92,11 +102,107 @@ class PFParams:
 
 def low_variance_resample(weights: np.ndarray, rng: np.random.Generator) -> np.ndarray:
     """Indices drawn by the low-variance (systematic) sampler (Thrun et al. Table 4.4)."""
-    n = len(weights)
-    c = np.cumsum(weights)
-    c[-1] = 1.0  # guard against round-off below one
-    u = (rng.random() + np.arange(n)) / n
-    return np.searchsorted(c, u, side="left")
+    return _systematic(weights, rng.random())
+
+
+@njit(cache=True)
+def _wrap_near(a):
+    """``a`` wrapped to [-pi, pi): as it is when it lies there already (the usual case
+    here: a heading plus a small turn, a difference of two wrapped angles), else by the
+    floor modulo of :func:`~indoorloc.geometry.wrap_angle`."""
+    if -math.pi <= a < math.pi:
+        return a
+    return (a + math.pi) % (2.0 * math.pi) - math.pi
+
+
+@njit(cache=True)
+def _systematic(weights, u0):
+    """Particle i is drawn for each pointer (u0 + k) / n in its slice of the cumulative
+    weights (the first i whose cumulative weight reaches it; the last cumulative weight
+    taken as one, against round-off below it)."""
+    n = weights.shape[0]
+    idx = np.empty(n, dtype=np.int64)
+    i, c = 0, weights[0]
+    for k in range(n):
+        u = (u0 + k) / n
+        while c < u and i < n - 1:
+            i += 1
+            c += weights[i]
+        idx[k] = i
+    return idx
+
+
+@njit(cache=True)
+def _move(x, dx, dy, dth, g, std):
+    """Each particle (rows of ``x``: x, y, theta) moved in place by the body-frame motion
+    (dx, dy, dth) plus its own noise ``g`` (standard normals, (n, 3)) times ``std``."""
+    for i in range(x.shape[0]):
+        bx, by, bth = dx + g[i, 0] * std[0], dy + g[i, 1] * std[1], dth + g[i, 2] * std[2]
+        c, s = math.cos(x[i, 2]), math.sin(x[i, 2])
+        x[i, 0] += c * bx - s * by
+        x[i, 1] += s * bx + c * by
+        x[i, 2] = _wrap_near(x[i, 2] + bth)
+
+
+@njit(cache=True)
+def _landmark_likelihood(x, mount, lx, ly, zr, zb, sr, sb, outlier, density):
+    """p(range ``zr``, bearing ``zb`` | particle) for a landmark at (lx, ly) seen by the
+    sensor at ``mount`` on each particle: Gaussian in range and wrapped bearing (stds
+    ``sr``, ``sb``), mixed with share ``outlier`` of a uniform ``density``."""
+    mx, my, mt = mount[0], mount[1], mount[2]
+    norm = 1.0 / (2.0 * math.pi * sr * sb)
+    lik = np.empty(x.shape[0])
+    for i in range(x.shape[0]):
+        c, s = math.cos(x[i, 2]), math.sin(x[i, 2])
+        dx = lx - (x[i, 0] + c * mx - s * my)
+        dy = ly - (x[i, 1] + s * mx + c * my)
+        er = (zr - math.hypot(dx, dy)) / sr
+        eb = _wrap_near(zb - (math.atan2(dy, dx) - (x[i, 2] + mt))) / sb
+        lik[i] = (1.0 - outlier) * math.exp(-0.5 * er * er - 0.5 * eb * eb) * norm
+        lik[i] += outlier * density
+    return lik
+
+
+@njit(cache=True)
+def _reweigh(weights, lik):
+    """Weights times the likelihood, normalised in place (uniform if all vanish):
+    returns the likelihood of the measurement, sum_i w_i p(z | x_i), and the effective
+    sample size 1 / sum_i w_i^2 of the new weights."""
+    n = weights.shape[0]
+    total = 0.0
+    for i in range(n):
+        weights[i] *= lik[i]
+        total += weights[i]
+    sq = 0.0
+    for i in range(n):
+        weights[i] = weights[i] / total if total > 0.0 else 1.0 / n
+        sq += weights[i] * weights[i]
+    return total, 1.0 / sq
+
+
+@njit(cache=True)
+def _mean_cov(x, w):
+    """Weighted mean of the particles (circular in theta) and their weighted covariance
+    about it (theta differences wrapped)."""
+    mean, cov = np.zeros(3), np.zeros((3, 3))
+    sn = cs = 0.0
+    for i in range(x.shape[0]):
+        mean[0] += w[i] * x[i, 0]
+        mean[1] += w[i] * x[i, 1]
+        sn += w[i] * math.sin(x[i, 2])
+        cs += w[i] * math.cos(x[i, 2])
+    mean[2] = math.atan2(sn, cs)
+    e = np.empty(3)
+    for i in range(x.shape[0]):
+        e[0], e[1] = x[i, 0] - mean[0], x[i, 1] - mean[1]
+        e[2] = _wrap_near(x[i, 2] - mean[2])
+        for r in range(3):
+            for c in range(r, 3):
+                cov[r, c] += w[i] * e[r] * e[c]
+    for r in range(3):
+        for c in range(r):
+            cov[r, c] = cov[c, r]
+    return mean, cov
 
 
 @register_method("pf")
@@ -157,12 +263,7 @@ class ParticleFilter(Estimator):
 
     # --- estimate ---------------------------------------------------------------------
     def _summary(self) -> None:
-        w, x = self.weights, self.particles
-        th = math.atan2(float(w @ np.sin(x[:, 2])), float(w @ np.cos(x[:, 2])))
-        mean = np.array([float(w @ x[:, 0]), float(w @ x[:, 1]), th])
-        e = x - mean
-        e[:, 2] = wrap_angle(e[:, 2])
-        self._mean, self._cov = mean, (e * w[:, None]).T @ e
+        self._mean, self._cov = _mean_cov(self.particles, self.weights)
 
     def _pose_now(self) -> tuple[float, float, float]:
         mx, my, mth = self._mean.tolist()
@@ -238,14 +339,8 @@ class ParticleFilter(Estimator):
         va, vl, vt = self._pending_var
         if dx == dy == dth == va == vl == vt == 0.0:
             return
-        n = len(self.particles)
-        g = self.rng.normal(size=(n, 3)) * np.sqrt([va, vl, vt])
-        bx, by, bth = dx + g[:, 0], dy + g[:, 1], dth + g[:, 2]
-        x = self.particles
-        c, s = np.cos(x[:, 2]), np.sin(x[:, 2])
-        x[:, 0] += c * bx - s * by
-        x[:, 1] += s * bx + c * by
-        x[:, 2] = wrap_angle(x[:, 2] + bth)
+        g = self.rng.normal(size=(len(self.particles), 3))
+        _move(self.particles, dx, dy, dth, g, np.sqrt([va, vl, vt]))
         self._pending = [0.0, 0.0, 0.0]
         self._pending_var = [0.0, 0.0, 0.0]
 
@@ -290,36 +385,29 @@ class ParticleFilter(Estimator):
             return False
         self._flush()
         p = self.params
-        sx, sy, st = self._sensor(self.landmark_mount)
-        dx, dy = lm[0] - sx, lm[1] - sy
-        r = np.hypot(dx, dy)
         zr, zb = float(d["range"]), float(d["bearing"])
         var_r, var_b = landmark_variances(p, zr)
         sr, sb = math.sqrt(var_r), math.sqrt(var_b)
-        eb = wrap_angle(zb - (np.arctan2(dy, dx) - st))
-        lik = np.exp(-0.5 * ((zr - r) / sr) ** 2 - 0.5 * (eb / sb) ** 2) / (2 * math.pi * sr * sb)
         # outlier density: any range up to the floor's diagonal, any bearing
         diag = math.hypot(*np.subtract(p.floor_max_m, p.floor_min_m))
-        self._weigh(
-            (1 - p.outlier_prob) * lik + p.outlier_prob / (diag * 2 * math.pi),
-            fix=("landmark", lm[0], lm[1], zr, zb, sr, sb),
-        )
+        lik = _landmark_likelihood(
+            self.particles, np.asarray(self.landmark_mount, dtype=float), lm[0], lm[1],
+            zr, zb, sr, sb, p.outlier_prob, 1.0 / (diag * 2 * math.pi),
+        )  # fmt: skip
+        self._weigh(lik, fix=("landmark", lm[0], lm[1], zr, zb, sr, sb))
 
     def _weigh(self, lik: np.ndarray, fix) -> None:
         p = self.params
-        w = self.weights * lik
-        w_avg = float(w.sum())  # sum_i w_i p(z | x_i): the measurement's likelihood
+        w_avg, ess = _reweigh(self.weights, lik)  # w_avg: the measurement's likelihood
         if self.w_slow == 0.0:
             self.w_slow = self.w_fast = w_avg
         else:
             self.w_slow += p.alpha_slow * (w_avg - self.w_slow)
             self.w_fast += p.alpha_fast * (w_avg - self.w_fast)
-        self.weights = w / w_avg if w_avg > 0 else np.full(len(w), 1.0 / len(w))
         ratio = self.w_fast / (p.inject_below * self.w_slow)
         inject = min(p.max_inject_frac, max(0.0, 1.0 - ratio))
-        ess = 1.0 / float(self.weights @ self.weights)
         beacon = fix is not None and fix[0] == "beacon"
-        if ess < p.resample_ess_frac * len(w) or inject > 0.0 or beacon:
+        if ess < p.resample_ess_frac * len(lik) or inject > 0.0 or beacon:
             self._resample(inject, fix)
         self._summary()
 
