@@ -41,3 +41,23 @@ def test_lazy_package_names_still_import():
     assert logs.read_log.__module__ == "indoorloc.logs.io"
     assert simulation.KinematicLab.__module__ == "indoorloc.simulation.kinematic"
     assert "ENGINES" in dir(simulation) and "kinematic" in simulation.ENGINES
+
+
+def test_the_default_estimator_runs_without_filterpy():
+    """filterpy is the reference path (``dense=True``) and the UKF's: the default
+    estimator, built and run, does not import it."""
+    run = (
+        "from indoorloc.experiments.consistent_filter import held_out_log\n"
+        "from indoorloc.fusion import DEFAULT_METHOD, localize\n"
+        "localize(held_out_log(0, duration_s=5.0), DEFAULT_METHOD)"
+    )
+    loaded = _loaded_after(run)
+    assert "numba" in loaded  # the probe did run the compiled filter
+    assert "filterpy" not in loaded
+
+
+def test_report_waits_for_its_kernel_without_the_analysis_stack():
+    """``indoorloc report`` reads the log and starts the notebook; the estimators run in
+    the notebook's kernel, and the waiting process does not import them too."""
+    loaded = _loaded_after("from indoorloc.reports import write_report")
+    assert loaded.isdisjoint({"scipy", "numba", "filterpy", "matplotlib"}), loaded

@@ -25,15 +25,15 @@ What the "Real robots" chapter and ``indoorloc report`` share:
 :func:`write_summary_report` is the page of a batch over many logs instead
 (``indoorloc report --summary DIR``, :mod:`indoorloc.experiments.batch_logs`).
 
-:func:`write_report` executes the analysis notebook (``reports/analysis.md``, shipped with
-the package) on a log with papermill and writes it as one self-contained HTML file.
+:func:`write_report` (:mod:`indoorloc.reports`) executes the analysis notebook
+(``reports/analysis.md``, shipped with the package) on a log with papermill and writes it
+as one self-contained HTML file.
 """
 
 from __future__ import annotations
 
 import itertools
 import math
-import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -55,7 +55,8 @@ from .fusion.ekf import sensor_mount
 from .fusion.marker_map import marker_map, point_landmarks, point_noise
 from .fusion.smoother import smooth
 from .geometry import wrap_angle
-from .logs import Log, read_log
+from .logs import Log
+from .reports import NOTEBOOK, write_report
 
 __all__ = [
     "JUMP_MARGIN_S",
@@ -83,9 +84,6 @@ __all__ = [
     "write_report",
     "write_summary_report",
 ]
-
-NOTEBOOK = Path(__file__).parent / "reports" / "analysis.md"
-"""The analysis notebook (MyST Markdown, one ``parameters`` cell: ``log_dir``)."""
 
 MOTION = ("odometry", "wheels")
 
@@ -650,68 +648,6 @@ def fix_offset_from_reference(log: Log) -> dict:
         "heading_rad": float(np.median(wrap_angle(fx[:, 2] - ref[:, 2]))),
         "fixes": int(ok.sum()),
     }
-
-
-KERNEL_ARGUMENTS = ("--IPKernelApp.log_level=CRITICAL",)
-"""Extra command-line arguments of the kernel :func:`write_report` starts. The kernel's
-own log is about its sockets and its shutdown (jupyter_client interrupts a kernel before
-it asks it to shut down, and a kernel caught inside a message handler then logs
-"KeyboardInterrupt caught in kernel" on stderr): nothing the report's reader can act on.
-Errors in the analysis itself come back as cell errors, which papermill raises."""
-
-
-def _local_kernel_config(tmp: Path):
-    """Kernel settings for :func:`write_report`: talk to the kernel over IPC sockets.
-
-    The kernel runs on this machine only, so Unix-domain sockets in the private
-    temporary directory (absolute paths: the kernel runs in another working directory)
-    serve as well as TCP on localhost; ipykernel warns on stderr about any TCP kernel
-    without CurveZMQ keys ("running over TCP without encryption"), and over IPC there
-    is nothing to warn about and no port that another user could reach.
-    """
-    from traitlets.config import Config
-
-    return Config({"KernelManager": {"transport": "ipc", "ip": str(tmp / "kernel")}})
-
-
-def write_report(log_dir: str | Path, out: str | Path, timeout_s: int = 600) -> Path:
-    """Validate ``log_dir``, execute the analysis notebook on it, write ``out`` (HTML).
-
-    The log is read (and so checked, as by ``indoorloc validate``) before anything runs;
-    a bad log raises :class:`~indoorloc.logs.LogFormatError`. Figures are embedded in the
-    HTML as data URIs and the page loads nothing from the network.
-    """
-    import jupytext
-    import nbformat
-    import papermill
-    from nbconvert import HTMLExporter
-
-    log_dir = Path(log_dir).resolve()
-    read_log(log_dir)
-    out = Path(out)
-    nb = jupytext.read(NOTEBOOK)
-    with tempfile.TemporaryDirectory() as tmp:
-        src, done = Path(tmp) / "analysis.ipynb", Path(tmp) / "executed.ipynb"
-        nbformat.write(nb, src)
-        papermill.execute_notebook(
-            str(src),
-            str(done),
-            parameters={"log_dir": str(log_dir)},
-            kernel_name="python3",
-            progress_bar=False,
-            log_output=False,
-            execution_timeout=timeout_s,
-            cwd=tmp,
-            config=_local_kernel_config(Path(tmp)),
-            extra_arguments=list(KERNEL_ARGUMENTS),
-        )
-        executed = nbformat.read(done, as_version=4)
-    exporter = HTMLExporter(template_name="lab", embed_images=True, exclude_input=True)
-    exporter.mathjax_url = exporter.require_js_url = ""  # nothing from a CDN
-    html, _ = exporter.from_notebook_node(executed)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    out.write_text(html, encoding="utf-8")
-    return out
 
 
 def reference_std_m(ground_truth: pd.DataFrame, estimate: pd.DataFrame, dof: int = 3) -> float:

@@ -23,9 +23,9 @@ def add_command(sub) -> None:
 
 
 def handle(args) -> int:
-    from ..report import write_report, write_summary_report
-
     if args.summary:
+        from ..report import write_summary_report
+
         if args.log:
             raise ValueError("give a log directory or --summary DIR, not both")
         out = write_summary_report(args.summary, args.out)
@@ -33,6 +33,8 @@ def handle(args) -> int:
         return 0
     if not args.log or not args.out:
         raise ValueError("give LOGDIR and --out FILE (or --summary DIR)")
+    from ..reports import write_report  # not ..report: the kernel imports the analysis
+
     out = write_report(args.log, args.out)
     print(f"{args.log}: report -> {out}", file=sys.stderr)
     return 0
