@@ -726,7 +726,7 @@ def plot_trajectories(ax, result: Analysis, title: str = "") -> None:
         ax.plot(est["x"], est["y"], lw=0.9, label=name)
     ax.set(xlabel="x (m)", ylabel="y (m)", title=title)
     ax.set_aspect("equal", adjustable="datalim")
-    ax.legend(fontsize=7)
+    _legend_outside(ax)
 
 
 def plot_errors(ax, result: Analysis, title: str = "") -> None:
@@ -737,7 +737,14 @@ def plot_errors(ax, result: Analysis, title: str = "") -> None:
         err = np.where(scored_mask(gt, a.t_s), a.position_error_m, np.nan)
         ax.plot(a.t_s - a.t_s[0], err, lw=0.7, label=name)
     ax.set(xlabel="time (s)", ylabel="position error (m)", yscale="log", title=title)
-    ax.legend(fontsize=7)
+    _legend_outside(ax)
+
+
+def _legend_outside(ax) -> None:
+    """The legend right of ``ax``: it hides no data, and matplotlib need not search the
+    axes for the emptiest corner (``loc="best"``), which on 20-minute logs, tens of
+    thousands of points a line, took seconds a figure."""
+    ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.02, 1.0), borderaxespad=0.0)
 
 
 SUMMARY_HEADERS = {
