@@ -90,12 +90,20 @@ def _wrap(a):
 def _mul_into(out, A, B, b_transposed):
     """out <- A B (A B^T when ``b_transposed``): loops, not BLAS, for the few-by-few
     matrices of one step, where a BLAS call costs more than the arithmetic."""
-    for r in range(out.shape[0]):
-        for c in range(out.shape[1]):
-            acc = 0.0
-            for k in range(A.shape[1]):
-                acc += A[r, k] * (B[c, k] if b_transposed else B[k, c])
-            out[r, c] = acc
+    if b_transposed:
+        for r in range(out.shape[0]):
+            for c in range(out.shape[1]):
+                acc = 0.0
+                for k in range(A.shape[1]):
+                    acc += A[r, k] * B[c, k]
+                out[r, c] = acc
+    else:
+        for r in range(out.shape[0]):
+            for c in range(out.shape[1]):
+                acc = 0.0
+                for k in range(A.shape[1]):
+                    acc += A[r, k] * B[k, c]
+                out[r, c] = acc
 
 
 @njit(cache=True)
@@ -174,19 +182,11 @@ def predict(x, P, F, Q, A, cfg, dt, dP, w, gyro, q_th):
         for j in range(3, 6):
             Q[i + j, i + j] = cfg[C_BE_OFFSET_RW] * dt
     x[0], x[1], x[2] = x[0] + dx, x[1] + dy, th_new
-    # P <- F P F^T + Q
+    _mul_into(A, F, P, False)  # P <- F P F^T + Q
+    _mul_into(P, A, F, True)
     for r in range(n):
         for q in range(n):
-            acc = 0.0
-            for k2 in range(n):
-                acc += F[r, k2] * P[k2, q]
-            A[r, q] = acc
-    for r in range(n):
-        for q in range(n):
-            acc = 0.0
-            for k2 in range(n):
-                acc += A[r, k2] * F[q, k2]
-            P[r, q] = acc + Q[r, q]
+            P[r, q] += Q[r, q]
 
 
 @njit(cache=True)
@@ -434,20 +434,12 @@ def update(x, P, innov, H, R, gate):
     rows): returns the NIS; x and P change only when it is inside ``gate``. Loops, not
     BLAS: at this size a call costs more than the arithmetic."""
     n, m = x.shape[0], innov.shape[0]
-    PHt = np.zeros((n, m))
-    for r in range(n):
-        for c in range(m):
-            acc = 0.0
-            for k in range(n):
-                acc += P[r, k] * H[c, k]
-            PHt[r, c] = acc
-    S = R.copy()
+    PHt, S = np.empty((n, m)), np.empty((m, m))
+    _mul_into(PHt, P, H, True)
+    _mul_into(S, H, PHt, False)
     for r in range(m):
         for c in range(m):
-            acc = 0.0
-            for k in range(n):
-                acc += H[r, k] * PHt[k, c]
-            S[r, c] += acc
+            S[r, c] += R[r, c]
     Sinv = _inverse(S)
     nis = 0.0
     for r in range(m):
@@ -455,43 +447,20 @@ def update(x, P, innov, H, R, gate):
             nis += innov[r] * Sinv[r, c] * innov[c]
     if not nis <= gate:
         return nis
-    K = np.zeros((n, m))
-    for r in range(n):
-        for c in range(m):
-            acc = 0.0
-            for k in range(m):
-                acc += PHt[r, k] * Sinv[k, c]
-            K[r, c] = acc
-    IKH = np.eye(n)  # I - K H
+    K, KR = np.empty((n, m)), np.empty((n, m))
+    IKH, A, Pn, KRK = np.empty((n, n)), np.empty((n, n)), np.empty((n, n)), np.empty((n, n))
+    _mul_into(K, PHt, Sinv, False)
+    _mul_into(IKH, K, H, False)  # then I - K H
     for r in range(n):
         for c in range(n):
-            acc = 0.0
-            for k in range(m):
-                acc += K[r, k] * H[k, c]
-            IKH[r, c] -= acc
-    KR = np.zeros((n, m))
-    for r in range(n):
-        for c in range(m):
-            acc = 0.0
-            for k in range(m):
-                acc += K[r, k] * R[k, c]
-            KR[r, c] = acc
-    A = np.zeros((n, n))  # (I - K H) P
+            IKH[r, c] = (1.0 if r == c else 0.0) - IKH[r, c]
+    _mul_into(KR, K, R, False)
+    _mul_into(A, IKH, P, False)  # (I - K H) P
+    _mul_into(Pn, A, IKH, True)  # A (I - K H)^T
+    _mul_into(KRK, KR, K, True)  # K R K^T
     for r in range(n):
         for c in range(n):
-            acc = 0.0
-            for k in range(n):
-                acc += IKH[r, k] * P[k, c]
-            A[r, c] = acc
-    Pn = np.zeros((n, n))  # A (I - K H)^T + K R K^T
-    for r in range(n):
-        for c in range(n):
-            acc = 0.0
-            for k in range(n):
-                acc += A[r, k] * IKH[c, k]
-            for k in range(m):
-                acc += KR[r, k] * K[c, k]
-            Pn[r, c] = acc
+            Pn[r, c] += KRK[r, c]
     for r in range(n):
         acc = 0.0
         for k in range(m):
