@@ -7,7 +7,7 @@ import pandas as pd
 import pytest
 from log_fixtures import make_valid_log
 
-from indoorloc.logs import LogFormatError, read_log, write_log
+from indoorloc.logs import LogFormatError, read_log, write_csv, write_log
 from indoorloc.logs.io import check_log
 
 
@@ -205,3 +205,27 @@ def test_wheels_accepts_either_layout(tmp_path):
     log.streams["wheels"] = pd.DataFrame({"t": [0.0, 0.1], "left": [0, 5], "right": [0, 5]})
     found = problems_of(write_log(log, tmp_path / "neither"))
     assert any(p.startswith("wheels.csv:1: ticks_left: missing column") for p in found)
+
+
+@pytest.mark.parametrize("float_format", ["%.15g", "%.6f"])
+def test_write_csv_writes_what_pandas_writes(tmp_path, float_format):
+    """The estimate CSV's writer against pandas's to_csv, byte for byte: NaN, infinities,
+    -0, tiny and huge floats, integers, booleans, text needing quotes, missing text."""
+    rng = np.random.default_rng(0)
+    x = rng.normal(size=200) * 10.0 ** rng.integers(-30, 30, 200)
+    x[:6] = [np.nan, np.inf, -np.inf, -0.0, 5e-324, 1.0]
+    frame = pd.DataFrame(
+        {
+            "t": np.arange(200) * 0.02,
+            "x": x,
+            "n": np.arange(200) - 100,
+            "ok": np.arange(200) % 3 == 0,
+            "health": (["ok", "a,b", 'say "hi"', None, "inflated"] * 40),
+        }
+    )
+    ours, theirs = tmp_path / "ours.csv", tmp_path / "theirs.csv"
+    write_csv(frame, ours, float_format)
+    frame.to_csv(theirs, index=False, float_format=float_format)
+    assert ours.read_bytes() == theirs.read_bytes()
+    back = pd.read_csv(ours, keep_default_na=False, na_values=[""])
+    assert back["health"].isna().sum() == 40 and back["x"].isna().sum() == 1

@@ -47,7 +47,7 @@ def _check_streams(method: str, log) -> None:
 
 def handle(args) -> int:
     from .. import fusion  # imports filterpy and scipy: only when a command localizes
-    from ..logs import read_log
+    from ..logs import read_log, write_csv
 
     if args.list:
         for name in fusion.method_names():
@@ -69,7 +69,7 @@ def handle(args) -> int:
     frame = fusion.localize(log, est)
     out = Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)
-    frame.to_csv(out, index=False, float_format="%.15g")
+    write_csv(frame, out)
     print(
         f"{method}: {len(frame)} rows -> {out} "
         f"(late messages skipped: {len(est.late)}, non-finite rejected: {len(est.rejected)})",

@@ -17,10 +17,11 @@ __all__ = [
     "LogProblem",
     "Message",
     "read_log",
+    "write_csv",
     "write_log",
 ]
 
-_FROM_IO = ("Log", "Message", "read_log", "write_log")
+_FROM_IO = ("Log", "Message", "read_log", "write_csv", "write_log")
 """Names loaded from :mod:`.io` on first use (PEP 562): it imports pandas, which would
 cost every ``indoorloc`` command its start-up time, even ``--help``."""
 

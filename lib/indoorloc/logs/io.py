@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import csv
 from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -23,7 +24,7 @@ from .validate import (
     read_meta_checked,
 )
 
-__all__ = ["Log", "Message", "check_log", "read_log", "write_log"]
+__all__ = ["Log", "Message", "check_log", "read_log", "write_csv", "write_log"]
 
 
 class Message(NamedTuple):
@@ -168,4 +169,46 @@ def write_log(log: Log, path: str | Path) -> Path:
             raise ValueError(f"unknown stream {name!r}; known: {', '.join(STREAMS)}")
         # pandas writes the shortest repr that round-trips each float exactly.
         frame.to_csv(path / STREAMS[name].file, index=False)
+    return path
+
+
+def write_csv(frame: pd.DataFrame, path: str | Path, float_format: str = "%.15g") -> Path:
+    """Write ``frame`` (no index) as ``frame.to_csv(path, index=False,
+    float_format=float_format)`` does, to the byte, in a fraction of its time.
+
+    pandas formats each float through a per-value Python call that also tests it for
+    NaN; here each float column is one list comprehension, NaN and None written empty
+    as pandas writes them, and the csv module quotes as pandas's writer does (minimal
+    quoting, ``\n`` line ends). Columns other than floats, integers, booleans and
+    objects (dates, categories) are left to pandas.
+    """
+    path = Path(path)
+    if any(dt.kind not in "fiubO" for dt in frame.dtypes):
+        frame.to_csv(path, index=False, float_format=float_format)
+        return path
+    cols = []
+    for name in frame.columns:
+        col = frame[name]
+        if col.dtype.kind == "f":
+            values = col.to_numpy()
+            text = [float_format % v for v in values.tolist()]
+            for i in np.flatnonzero(np.isnan(values)).tolist():
+                text[i] = ""
+        elif col.dtype.kind == "O":
+            missing = col.isna().tolist()
+            text = ["" if m else str(v) for v, m in zip(col.tolist(), missing, strict=True)]
+        else:
+            text = col.to_numpy().astype(str).tolist()
+        cols.append(text)
+    body = "\n".join(map(",".join, zip(*cols, strict=True)))
+    n_rows, n_cols = len(frame), len(cols)
+    plain = n_cols > 1 and body.count(",") == (n_cols - 1) * n_rows
+    plain = plain and body.count("\n") == max(n_rows - 1, 0) and not {'"', "\r"} & set(body)
+    with path.open("w", newline="", encoding="utf-8") as f:
+        out = csv.writer(f, lineterminator="\n")
+        out.writerow([str(c) for c in frame.columns])
+        if not plain:  # a field to quote (or a lone empty one): the csv module's rules
+            out.writerows(zip(*cols, strict=True))
+        elif n_rows:
+            f.write(body + "\n")
     return path
