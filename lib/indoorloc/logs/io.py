@@ -177,10 +177,11 @@ def write_csv(frame: pd.DataFrame, path: str | Path, float_format: str = "%.15g"
     float_format=float_format)`` does, to the byte, in a fraction of its time.
 
     pandas formats each float through a per-value Python call that also tests it for
-    NaN; here each float column is one list comprehension, NaN and None written empty
-    as pandas writes them, and the csv module quotes as pandas's writer does (minimal
-    quoting, ``\n`` line ends). Columns other than floats, integers, booleans and
-    objects (dates, categories) are left to pandas.
+    NaN; here each float column is one list comprehension (NaN and None written empty,
+    as pandas writes them) and the rows are joined as text, unless a field needs
+    quoting: then the csv module quotes it as pandas's writer does (minimal quoting,
+    newline line ends). Columns other than floats, integers, booleans and objects
+    (dates, categories) are left to pandas.
     """
     path = Path(path)
     if any(dt.kind not in "fiubO" for dt in frame.dtypes):
