@@ -53,7 +53,7 @@ from .calibration.mount import (
 from .evaluation import Association, associate, evaluate, nees, rpe
 from .fusion.ekf import sensor_mount
 from .fusion.marker_map import marker_map, point_landmarks, point_noise
-from .fusion.smoother import smooth
+from .fusion.smoother import smooth, smooth_recorded
 from .geometry import wrap_angle
 from .logs import Log
 from .reports import NOTEBOOK, write_report
@@ -372,16 +372,22 @@ def analyse(
     ran = {}
     if verdict is not None and not points and fusion.DEFAULT_METHOD not in kw:
         ran[fusion.DEFAULT_METHOD] = (verdict["estimator"], verdict["estimate"])
-    filters, estimates = {}, {}
+    filters, estimates, rts = {}, {}, {}
     for m in names:
         if m in ran:
             filters[m], estimates[m] = ran[m]
             continue
         f = filters[m] = fusion.make(m, source[m], **kw.get(m, {}))
+        recorded = m in smoothed and source[m] is ready  # the smoother reuses this run
+        if recorded:
+            f.recorded = []
         estimates[m] = reported_track(Log(f.meta, source[m].streams), fusion.localize(source[m], f))
+        if recorded:
+            rts[m], f.recorded = smooth_recorded(f), None
     for m in smoothed:
         if m in names:
-            estimates[f"{m}+rts"] = reported_track(ready, smooth(ready, m, **kw.get(m, {})))
+            track = rts[m] if m in rts else smooth(ready, m, **kw.get(m, {}))
+            estimates[f"{m}+rts"] = reported_track(ready, track)
     gt = ready.ground_truth
     if gt is None:
         return Analysis(ready, cal, estimates, None, math.nan, filters)

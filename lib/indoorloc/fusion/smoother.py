@@ -22,7 +22,7 @@ from ..logs import Log
 from .base import COV_COLUMNS, localize, make
 from .ekf import kernels
 
-__all__ = ["smooth"]
+__all__ = ["smooth", "smooth_recorded"]
 
 
 def smooth(log: Log, method: str = "ekf_scale", **kwargs) -> pd.DataFrame:
@@ -37,6 +37,13 @@ def smooth(log: Log, method: str = "ekf_scale", **kwargs) -> pd.DataFrame:
         raise ValueError(f"smooth needs a filterpy-based EKF, not {method!r}")
     est.recorded = []  # every prediction step: its end time, x and P before and after, F
     localize(log, est)
+    return smooth_recorded(est)
+
+
+def smooth_recorded(est) -> pd.DataFrame:
+    """The smoothed track of a filter ``est`` that has run over a log with
+    ``est.recorded`` set to a list (as :func:`smooth` runs it): for a caller that wants
+    the online estimate of the same run too, without running the filter twice."""
     if not est.recorded:
         raise ValueError("the filter made no prediction step: nothing to smooth")
     t, x, P, F = (np.concatenate([np.asarray(c[k]) for c in est.recorded]) for k in range(4))
