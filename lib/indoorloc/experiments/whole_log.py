@@ -26,8 +26,9 @@ def compare(log: Log, methods=METHODS, options: dict | None = None) -> dict:
     :func:`~indoorloc.report.analyse` scores) and its run time (s, and microseconds per
     message of the log).
 
-    ``ekf+rts`` is :func:`~indoorloc.fusion.smoother.smooth` on ``ekf_filterpy`` (the
-    same filter as ``ekf``); ``options`` are keyword arguments of
+    ``ekf+rts`` is :func:`~indoorloc.fusion.smoother.smooth` on ``ekf`` (the filter run
+    again with its steps recorded, so its time is the filter's and the backward pass's);
+    ``options`` are keyword arguments of
     :func:`~indoorloc.fusion.make` per method.
     """
     opts = options or {}
@@ -36,7 +37,7 @@ def compare(log: Log, methods=METHODS, options: dict | None = None) -> dict:
     for m in methods:
         tic = time.perf_counter()
         if m == "ekf+rts":
-            est = smooth(log, "ekf_filterpy", **opts.get("ekf", {}))
+            est = smooth(log, "ekf", **opts.get("ekf", {}))
         else:
             filters[m] = make(m, log, **opts.get(m, {}))
             est = localize(log, filters[m])

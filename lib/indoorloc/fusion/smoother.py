@@ -1,4 +1,4 @@
-"""Offline: a Rauch-Tung-Striebel smoother on the filterpy-based EKFs.
+"""Offline: a Rauch-Tung-Striebel smoother on the EKF.
 
 The thesis's robot localises online, and every registered method here is online. A log
 replayed after the run can do better: each pose is estimated from the whole log, the
@@ -26,15 +26,15 @@ __all__ = ["smooth", "smooth_recorded"]
 
 
 def smooth(log: Log, method: str = "ekf_scale", **kwargs) -> pd.DataFrame:
-    """Fixed-interval smoothed poses of ``log`` from ``method`` (an EKF on filterpy's
-    state vector: ``dense``, as every EKF with state blocks is).
+    """Fixed-interval smoothed poses of ``log`` from ``method`` (an EKF: a filter whose
+    state is one vector and covariance, ``dense``, as every EKF's is).
 
     Returns an estimate table (t, x, y, theta, covariance) with one row per prediction
     step of the filter, like :func:`~indoorloc.fusion.localize`'s.
     """
     est = make(method, log, **kwargs)
     if not getattr(est, "dense", False):
-        raise ValueError(f"smooth needs a filterpy-based EKF, not {method!r}")
+        raise ValueError(f"smooth needs an EKF, not {method!r}")
     est.recorded = []  # every prediction step: its end time, x and P before and after, F
     localize(log, est)
     return smooth_recorded(est)
