@@ -60,7 +60,9 @@ sphinx:
     # MathJax 3 comes from the npm registry at build time (`make book`) and is served
     # from the site itself, so math renders with no network.
     mathjax_path: tex-chtml.js
-    html_static_path: [".cache/npm/node_modules/mathjax/es5"]
+    html_static_path: [".cache/npm/node_modules/mathjax/es5", "book/_static"]
+    # book/_static/indoorloc.css: glued values in the prose's own weight, not bold.
+    html_css_files: ["indoorloc.css"]
     # stderr in a cell (warnings, library chatter) becomes a Sphinx warning, and
     # warnings fail the build (-W).
     nb_output_stderr: warn
