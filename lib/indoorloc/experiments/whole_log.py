@@ -51,7 +51,7 @@ def compare(log: Log, methods=METHODS, options: dict | None = None) -> dict:
             "final error (% of distance)": r["error_pct_final"],
             "mean NEES (3 if consistent)": r["nees_mean"],
             "run time (s)": run_s,
-            "time per message (us)": 1e6 * run_s / max(n_msgs, 1),
+            "time per message (µs)": 1e6 * run_s / max(n_msgs, 1),
         }
     return {"estimates": estimates, "table": pd.DataFrame(rows).T, "filters": filters}
 
