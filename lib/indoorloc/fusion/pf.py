@@ -49,6 +49,7 @@ from ..geometry import wrap_angle
 from ..logs.sensors import sensor_mount
 from .base import MOTION, Estimator, register_method
 from .ekf import BeaconNoise, EKFParams, _calibration, _landmark_map, _wrap, motion_input
+from .ekf.kernels import angle_mean
 from .noise import beacon_variances, landmark_variances, resolve
 
 __all__ = ["PFParams", "ParticleFilter", "low_variance_resample"]
@@ -185,13 +186,10 @@ def _mean_cov(x, w):
     """Weighted mean of the particles (circular in theta) and their weighted covariance
     about it (theta differences wrapped)."""
     mean, cov = np.zeros(3), np.zeros((3, 3))
-    sn = cs = 0.0
     for i in range(x.shape[0]):
         mean[0] += w[i] * x[i, 0]
         mean[1] += w[i] * x[i, 1]
-        sn += w[i] * math.sin(x[i, 2])
-        cs += w[i] * math.cos(x[i, 2])
-    mean[2] = math.atan2(sn, cs)
+    mean[2] = angle_mean(w, x[:, 2])
     e = np.empty(3)
     for i in range(x.shape[0]):
         e[0], e[1] = x[i, 0] - mean[0], x[i, 1] - mean[1]

@@ -107,6 +107,25 @@ def _mul_into(out, A, B, b_transposed):
 
 
 @njit(cache=True)
+def _add_outer(M, w, a, b):
+    """M <- M + w a b^T in place: one sigma point's weighted share of a spread."""
+    for r in range(a.shape[0]):
+        for c in range(b.shape[0]):
+            M[r, c] += w * a[r] * b[c]
+
+
+@njit(cache=True)
+def angle_mean(w, a):
+    """The weighted circular mean of the angles ``a`` (rad): atan2 of the weighted sums
+    of their sines and cosines."""
+    sn = cs = 0.0
+    for j in range(a.shape[0]):
+        sn += w[j] * math.sin(a[j])
+        cs += w[j] * math.cos(a[j])
+    return math.atan2(sn, cs)
+
+
+@njit(cache=True)
 def motion_noise(Q, cfg, dt, dP, c, s, q_th):
     """Q's pose and bias entries (:func:`~indoorloc.fusion.ekf.models.process_noise`):
     along/cross-track travel noise for travel ``dP`` along the mid-point heading (cos
@@ -249,7 +268,6 @@ def ukf_predict(x, P, Q, W, cfg, dt, dP, w, gyro, q_th):
     n = 4
     sig = sigma_points(x, P, W)
     mean = np.zeros(n)
-    sn = cs = 0.0
     for j in range(2 * n + 1):
         th = sig[j, 2]
         dth = (w - sig[j, 3]) * dt if gyro else w * dt
@@ -259,9 +277,7 @@ def ukf_predict(x, P, Q, W, cfg, dt, dP, w, gyro, q_th):
         sig[j, 2] = _wrap(th + dth)
         for i in range(n):
             mean[i] += W[0, j] * sig[j, i]
-        sn += W[0, j] * math.sin(sig[j, 2])
-        cs += W[0, j] * math.cos(sig[j, 2])
-    mean[2] = math.atan2(sn, cs)
+    mean[2] = angle_mean(W[0], sig[:, 2])
     th0 = x[2]  # Q at the mean's mid-point heading, as process_noise takes it
     dth0 = (w - x[3]) * dt if gyro else w * dt
     mid = th0 + 0.5 * _wrap(_wrap(th0 + dth0) - th0)
@@ -275,9 +291,7 @@ def ukf_predict(x, P, Q, W, cfg, dt, dP, w, gyro, q_th):
         for i in range(n):
             d[i] = sig[j, i] - mean[i]
         d[2] = _wrap(d[2])
-        for r in range(n):
-            for c in range(n):
-                Pn[r, c] += W[1, j] * d[r] * d[c]
+        _add_outer(Pn, W[1, j], d, d)
     for r in range(n):
         x[r] = mean[r]
         for c in range(n):
@@ -297,11 +311,7 @@ def ukf_update(x, P, sig, sig_h, z, R, W, angles, gate):
     zp = np.zeros(m)
     for c in range(m):
         if angles[c]:
-            sn = cs = 0.0
-            for j in range(ns):
-                sn += W[0, j] * math.sin(sig_h[j, c])
-                cs += W[0, j] * math.cos(sig_h[j, c])
-            zp[c] = math.atan2(sn, cs)
+            zp[c] = angle_mean(W[0], sig_h[:, c])
         else:
             for j in range(ns):
                 zp[c] += W[0, j] * sig_h[j, c]
@@ -314,12 +324,8 @@ def ukf_update(x, P, sig, sig_h, z, R, W, angles, gate):
         for i in range(n):
             dx[i] = sig[j, i] - x[i]
         dx[2] = _wrap(dx[2])
-        for r in range(m):
-            for c in range(m):
-                S[r, c] += W[1, j] * dz[r] * dz[c]
-        for r in range(n):
-            for c in range(m):
-                Pxz[r, c] += W[1, j] * dx[r] * dz[c]
+        _add_outer(S, W[1, j], dz, dz)
+        _add_outer(Pxz, W[1, j], dx, dz)
     y = np.empty(m)
     for c in range(m):
         y[c] = _wrap(z[c] - zp[c]) if angles[c] else z[c] - zp[c]
