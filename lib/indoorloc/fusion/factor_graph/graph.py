@@ -174,13 +174,19 @@ def _gaussian(cov):
     return _gtsam().noiseModel.Gaussian.Covariance(np.asarray(cov, dtype=float))
 
 
+def _sqrt_information(cov) -> np.ndarray:
+    """The square-root information matrices ``R`` (n, d, d) of covariances ``cov``
+    (n, d, d): upper triangular, ``R^T R = cov^-1``, in one NumPy call."""
+    return np.linalg.cholesky(np.linalg.inv(np.asarray(cov, dtype=float))).transpose(0, 2, 1)
+
+
 def _models(cov, huber_k: float | None = None) -> list:
     """GTSAM noise models of the covariances ``cov`` (n, d, d), built in bulk: their
-    square-root information matrices ``R`` (upper, ``R^T R = cov^-1``) in one NumPy call,
-    each handed to GTSAM as it is (its ``Covariance`` factors every matrix again, at three
-    times the cost per model); with ``huber_k``, each inside one shared Huber kernel."""
+    :func:`_sqrt_information`, each handed to GTSAM as it is (its ``Covariance`` factors
+    every matrix again, at three times the cost per model); with ``huber_k``, each inside
+    one shared Huber kernel."""
     g = _gtsam()
-    R = np.linalg.cholesky(np.linalg.inv(np.asarray(cov, dtype=float))).transpose(0, 2, 1)
+    R = _sqrt_information(cov)
     S = g.noiseModel.Gaussian.SqrtInformation
     if huber_k is None:
         return [S(r, False) for r in R]
@@ -412,21 +418,21 @@ class _GraphBuilder:
     def frame_prior(self, j: int, B, var, lin):
         """The prior (variances ``var`` (3,)) on the slow error ``s_j`` of chain variable
         j, ``-E_j - o - B_j (s, g)``: a linear factor at ``lin``."""
-        g = _gtsam()
         eye = np.eye(3)
-        geo = [_G(), B] if self.p.beacon_geometry is not None else []
-        J = g.JacobianFactor(_F(j), eye, _O(), eye, *geo, np.zeros(3),
-                             g.noiseModel.Diagonal.Variances(var))  # fmt: skip
-        return g.LinearContainerFactor(J, lin)
+        return self._frame_linear([_F(j), eye, _O(), eye], B, var, lin)
 
     def frame_link(self, j: int, dB, var, lin):
         """The change of the slow error from chain variable j to j + 1 (variances ``var``;
         ``dB`` = ``B_{j+1} - B_j``): a linear factor at ``lin``."""
-        g = _gtsam()
         eye = np.eye(3)
-        geo = [_G(), dB] if self.p.beacon_geometry is not None else []
-        J = g.JacobianFactor(_F(j), -eye, _F(j + 1), eye, *geo, np.zeros(3),
-                             g.noiseModel.Diagonal.Variances(var))  # fmt: skip
+        return self._frame_linear([_F(j), -eye, _F(j + 1), eye], dB, var, lin)
+
+    def _frame_linear(self, terms: list, B, var, lin):
+        """A zero-mean linear factor at ``lin`` of the chain's ``terms`` (key, matrix,
+        ...), with the gradient ``G`` entering through ``B`` where the geometry is on."""
+        g = _gtsam()
+        geo = [_G(), B] if self.p.beacon_geometry is not None else []
+        J = g.JacobianFactor(*terms, *geo, np.zeros(3), g.noiseModel.Diagonal.Variances(var))
         return g.LinearContainerFactor(J, lin)
 
     def reading(self, key: int, offset, reading, offset_cov=None, chain=None) -> list:
@@ -475,7 +481,7 @@ def _linear_sightings(k, ids, X, L, bearing, rng, cov, dz, huber_k, values) -> l
     dq_x[:, 0, 2], dq_x[:, 1, 2] = qy, -qx
     dq_l = np.empty((n, 2, 2))  # d q / d landmark: R(theta)^T
     dq_l[:, 0, 0], dq_l[:, 0, 1], dq_l[:, 1, 0], dq_l[:, 1, 1] = c, s, -s, c
-    W = np.linalg.cholesky(np.linalg.inv(cov)).transpose(0, 2, 1)  # W^T W = cov^-1
+    W = _sqrt_information(cov)
     ew = np.einsum("nij,nj->ni", W, e)
     norm = np.linalg.norm(ew, axis=1)
     W = W * np.sqrt(np.minimum(1.0, huber_k / np.maximum(norm, 1e-300)))[:, None, None]
